@@ -1,0 +1,315 @@
+"""The ``tapearm`` command line: explore the arm's kinematics, tape mechanics and MuJoCo model.
+
+Exit codes: 0 success, 2 a user's mistake (one line on stderr saying what is wrong).
+SI units throughout, except angles on the command line, which are in degrees.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from aerial_tapearm.errors import LimitError, TapeArmError, UserError
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+
+Row = dict[str, Any]
+
+
+def _print_table(rows: list[Row], out: Any = None) -> None:
+    """Print rows of key -> value as an aligned table (keys carry their units)."""
+    out = out or sys.stdout
+    if not rows:
+        return
+    keys = list(rows[0].keys())
+    cells = [[_fmt(r.get(k)) for k in keys] for r in rows]
+    widths = [max(len(k), *(len(c[i]) for c in cells)) for i, k in enumerate(keys)]
+    print("  ".join(k.rjust(w) for k, w in zip(keys, widths)), file=out)
+    for c in cells:
+        print("  ".join(v.rjust(w) for v, w in zip(c, widths)), file=out)
+
+
+def _print_mapping(data: Row, out: Any = None) -> None:
+    out = out or sys.stdout
+    width = max(len(k) for k in data)
+    for k, v in data.items():
+        print(f"{k.ljust(width)}  {_fmt(v)}", file=out)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def _emit(args: argparse.Namespace, data: Row, rows_key: str | None = None) -> None:
+    if args.json:
+        print(json.dumps(data, indent=2))
+    elif rows_key:
+        header = {k: v for k, v in data.items() if k != rows_key}
+        if header:
+            _print_mapping(header)
+            print()
+        _print_table(data[rows_key])
+    else:
+        _print_mapping(data)
+
+
+def _load_arm(args: argparse.Namespace) -> Any:
+    from aerial_tapearm.arm.spec import load_arm_spec
+
+    return load_arm_spec(args.arm)
+
+
+def _limits(spec: Any, length_max_m: float | None = None) -> Any:
+    from aerial_tapearm.arm.kinematics import KinematicLimits
+
+    return KinematicLimits.from_spec(spec, length_max_m)
+
+
+def _check_range(name: str, value: float, low: float | None, high: float | None) -> None:
+    if not math.isfinite(value) or (low is not None and value < low) or (high is not None and value > high):
+        raise LimitError(name, value, low, high)
+
+
+def _config_row(spec: Any, l1: float, l2: float, theta_rad: float) -> Row:
+    from aerial_tapearm.arm.kinematics import cable_lengths_exact, forward, inputs_from_lengths
+
+    g = spec.geometry
+    x, y = forward(l1, l2, theta_rad)
+    cl, cr = cable_lengths_exact(l1, l2, theta_rad, g.cable_offset_m)
+    q1, q2 = inputs_from_lengths(l1, l2, g.l1_initial_m, g.l2_initial_m)
+    return {
+        "l1_m": float(l1),
+        "l2_m": float(l2),
+        "theta_deg": math.degrees(float(theta_rad)),
+        "x_m": float(x),
+        "y_m": float(y),
+        "cable_left_m": float(cl),
+        "cable_right_m": float(cr),
+        "q1_m": float(q1),
+        "q2_m": float(q2),
+    }
+
+
+def cmd_fk(args: argparse.Namespace) -> int:
+    """Forward kinematics: tip position and cable lengths of a configuration."""
+    spec = _load_arm(args)
+    g = spec.geometry
+    _check_range("l1_m", args.l1, g.l1_min_m, g.usable_tape_m - g.l2_min_m)
+    _check_range("l2_m", args.l2, g.l2_min_m, g.usable_tape_m - g.l1_min_m)
+    _check_range("l1_m + l2_m", args.l1 + args.l2, None, g.usable_tape_m)
+    _check_range("theta_deg", args.theta, -g.hinge_limit_deg, g.hinge_limit_deg)
+    _emit(args, _config_row(spec, args.l1, args.l2, math.radians(args.theta)))
+    return EXIT_OK
+
+
+def cmd_ik(args: argparse.Namespace) -> int:
+    """Inverse kinematics for a tip target, in one of four modes."""
+    from aerial_tapearm.arm import ik
+
+    spec = _load_arm(args)
+    limits = _limits(spec, args.length_max)
+    x, y = args.x, args.y
+    if args.l1 is not None:
+        configs = [ik.solve_given_l1(x, y, args.l1, limits)]
+        mode = "given_l1"
+    elif args.theta is not None:
+        configs = [ik.solve_given_theta(x, y, math.radians(args.theta), limits)]
+        mode = "given_theta"
+    elif args.family:
+        _check_range("count", args.count, 1, 10000)
+        configs = ik.solve_family(x, y, limits, args.count)
+        mode = "family"
+    else:
+        configs = [ik.solve_min_angle(x, y, limits)]
+        mode = "min_angle"
+    rows = [_config_row(spec, float(c.l1_m), float(c.l2_m), float(c.theta_rad)) for c in configs]
+    if mode == "family":
+        _emit(args, {"mode": mode, "target_x_m": x, "target_y_m": y, "configurations": rows}, rows_key="configurations")
+    else:
+        _emit(args, {"mode": mode, **rows[0]})
+    return EXIT_OK
+
+
+def cmd_workspace(args: argparse.Namespace) -> int:
+    """Workspace map: reachable area, and the PNG contour plot of the minimum bend angle."""
+    from aerial_tapearm.arm.workspace import compute_workspace, plot_workspace
+
+    spec = _load_arm(args)
+    _check_range("grid", args.grid, 10, 4000)
+    limits = _limits(spec, args.length_max)
+    ws = compute_workspace(limits, args.grid, args.grid)
+    data: Row = {
+        "length_max_m": limits.length_max_m,
+        "hinge_limit_deg": math.degrees(limits.theta_max_rad),
+        "grid_points": int(args.grid * args.grid),
+        "reachable_area_m2": ws.reachable_area_m2,
+        "ideal_sector_area_m2": limits.theta_max_rad * limits.length_max_m**2,
+    }
+    if args.out:
+        data["plot_path"] = str(plot_workspace(ws, args.out))
+    _emit(args, data)
+    return EXIT_OK
+
+
+def cmd_tape(args: argparse.Namespace) -> int:
+    """Tape mechanics: derived section properties and the moments at a bending angle."""
+    from aerial_tapearm.arm.plots import moment_at_deg, plot_moment_curves
+    from aerial_tapearm.arm.tape import tape_summary
+
+    spec = _load_arm(args)
+    _check_range("angle_deg", args.angle, -180.0, 180.0)
+    pinched, unpinched = moment_at_deg(spec, args.angle)
+    data: Row = {"angle_deg": args.angle, "moment_pinched_nm": pinched, "moment_unpinched_nm": unpinched, **tape_summary(spec)}
+    if args.plot:
+        data["plot_path"] = str(plot_moment_curves(spec, args.plot))
+    _emit(args, data)
+    return EXIT_OK
+
+
+def cmd_model(args: argparse.Namespace) -> int:
+    """Write the generated MJCF of a scene, and open the MuJoCo viewer where a display exists."""
+    from aerial_tapearm.sim.scene import build_scene
+
+    xml = build_scene(args.vehicle)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(xml, encoding="utf-8")
+    data: Row = {"vehicle": args.vehicle, "mjcf_path": str(out)}
+    if args.view:
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            data["viewer"] = "no display found; not opened"
+        else:
+            import mujoco
+            import mujoco.viewer
+
+            model = mujoco.MjModel.from_xml_path(str(out))
+            mujoco.viewer.launch(model)
+            data["viewer"] = "closed"
+    _emit(args, data)
+    return EXIT_OK
+
+
+def cmd_explore(args: argparse.Namespace) -> int:
+    """The arm explorer on embedded defaults: the paper's targets, tape moments, workspace and plots."""
+    from aerial_tapearm.arm import ik
+    from aerial_tapearm.arm.plots import moment_at_deg, plot_moment_curves
+    from aerial_tapearm.arm.workspace import compute_workspace, plot_workspace
+
+    spec = _load_arm(args)
+    out = Path(args.out)
+    limits = _limits(spec)
+    targets = [(0.229, 0.838), (0.076, 0.838)]  # the paper's two reach targets, m
+    rows = []
+    for x, y in targets:
+        c = ik.solve_min_angle(x, y, limits)
+        rows.append(_config_row(spec, float(c.l1_m), float(c.l2_m), float(c.theta_rad)))
+    for l1 in (0.0762, 0.254, 0.4318):  # one target, three configurations (the paper's Fig. 5b)
+        c = ik.solve_given_l1(0.0762, 0.6858, l1, limits)
+        rows.append(_config_row(spec, float(c.l1_m), float(c.l2_m), float(c.theta_rad)))
+    pinched, unpinched = moment_at_deg(spec, 60.0)
+    ws = compute_workspace(_limits(spec, 2.0), 400, 400)
+    ws_png = plot_workspace(ws, out / "workspace.png")
+    tape_png = plot_moment_curves(spec, out / "moment_curves.png")
+    data: Row = {
+        "arm": spec.name,
+        "moment_pinched_60deg_nm": pinched,
+        "moment_unpinched_60deg_nm": unpinched,
+        "workspace_2m_reachable_area_m2": ws.reachable_area_m2,
+        "workspace_plot_path": str(ws_png),
+        "moment_plot_path": str(tape_png),
+        "configurations": rows,
+    }
+    (out / "explore.json").write_text(json.dumps(data, indent=2), encoding="utf-8")
+    _emit(args, data, rows_key="configurations")
+    return EXIT_OK
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--arm", default="pinched_tape_arm", help="arm spec: a folder name in vehicles/ or a path to arm.toml (default: %(default)s)")
+    p.add_argument("--json", action="store_true", help="print JSON (units in every key) instead of a table")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``tapearm`` (all sub-commands)."""
+    parser = argparse.ArgumentParser(prog="tapearm", description="Aerial manipulation with a pinched-tape arm. SI units; angles in degrees on the command line.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("explore", help="the arm explorer on embedded defaults: the paper's targets, moments, workspace and plots")
+    _add_common(p)
+    p.add_argument("--out", default="out/explore", help="output folder (default: %(default)s)")
+    p.set_defaults(func=cmd_explore)
+
+    p = sub.add_parser("fk", help="forward kinematics of a configuration")
+    _add_common(p)
+    p.add_argument("--l1", type=float, required=True, help="proximal length l1, m")
+    p.add_argument("--l2", type=float, required=True, help="distal length l2, m")
+    p.add_argument("--theta", type=float, required=True, help="bend angle, deg")
+    p.set_defaults(func=cmd_fk)
+
+    p = sub.add_parser("ik", help="inverse kinematics for a tip target (default: the minimum-|theta| configuration)")
+    _add_common(p)
+    p.add_argument("x", type=float, help="tip target x (across the arm), m")
+    p.add_argument("y", type=float, help="tip target y (along the undeflected arm), m")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--l1", type=float, help="solve with this proximal length, m")
+    mode.add_argument("--theta", type=float, help="solve with this bend angle, deg")
+    mode.add_argument("--min-angle", action="store_true", help="the minimum-|theta| configuration (default)")
+    mode.add_argument("--family", action="store_true", help="configurations spread over the whole family along l1")
+    p.add_argument("--count", type=int, default=11, help="with --family: how many configurations (default: %(default)s)")
+    p.add_argument("--length-max", type=float, default=None, help="cap on l1 + l2, m (default: the tape available)")
+    p.set_defaults(func=cmd_ik)
+
+    p = sub.add_parser("workspace", help="the workspace map (the paper's Fig. 4b)")
+    _add_common(p)
+    p.add_argument("--length-max", type=float, default=2.0, help="maximum total length, m (default: %(default)s, as in the paper)")
+    p.add_argument("--grid", type=int, default=400, help="grid points per side (default: %(default)s)")
+    p.add_argument("--out", default=None, help="write the contour plot to this PNG")
+    p.set_defaults(func=cmd_workspace)
+
+    p = sub.add_parser("tape", help="tape mechanics: section properties and moments")
+    _add_common(p)
+    p.add_argument("--angle", type=float, default=60.0, help="bending angle, deg (default: %(default)s)")
+    p.add_argument("--plot", default=None, help="write the moment-angle curves to this PNG")
+    p.set_defaults(func=cmd_tape)
+
+    p = sub.add_parser("model", help="write the generated MuJoCo model (MJCF) of a scene")
+    _add_common(p)
+    p.add_argument("--vehicle", default="test_stand", help="a folder name in vehicles/ or a path to vehicle.toml (default: %(default)s)")
+    p.add_argument("--out", default="out/scene.xml", help="MJCF file to write (default: %(default)s)")
+    p.add_argument("--view", action="store_true", help="open the interactive viewer (needs a display)")
+    p.set_defaults(func=cmd_model)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``tapearm`` with the given arguments; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "length_max", None) is not None:
+        try:
+            _check_range("length_max_m", args.length_max, 0.0, None)
+        except UserError as exc:
+            print(f"tapearm: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+    func: Callable[[argparse.Namespace], int] = args.func
+    try:
+        return func(args)
+    except UserError as exc:
+        print(f"tapearm: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except TapeArmError as exc:
+        print(f"tapearm: internal error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
