@@ -1,0 +1,558 @@
+"""The arm driver: one controller for every backend (simulation, hardware, mock).
+
+It takes commands in joint space (l1, l2, theta), task space (tip x, y in the arm plane) or rates,
+plans smooth motions within the spec's rate and acceleration limits, closes the loop on the measured
+bend angle (which sags under load), keeps a small pretension on both cables, refuses what the tape
+cannot hold, and holds the arm when commands go stale. It imports neither MuJoCo nor Zenoh.
+
+Motion is planned in actuator space (q1 tape growth, q2 node travel, theta): every motion is a straight
+line there, so the paper's coordination laws come out of it: a goal with the same l1 keeps the bend
+point stationary while l2 changes (q1 dot = -q2 dot), and a goal with the same theta holds the bend
+angle while the tape extends or retracts (both cables follow the length, from the exact routing).
+
+Redundancy rule for a task-space target given without l1 or theta: walk the target's family of
+configurations from the minimum-|theta| end (node at l1_min, long distal section) towards the node-down
+end (short distal section) and take the first configuration whose statics hold with margin: cable
+tension <= the limit, and the distal tape's compression (cable pull minus the load's axial pull) at most
+1 / ``buckling_safety_factor`` of its buckling load. Unloaded, that is the minimum-|theta| configuration;
+carrying a load at a bend it moves the node down, shortening the distal column the cable compresses.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from aerial_tapearm.arm import ik
+from aerial_tapearm.arm.backend import ActuatorCommand, ArmBackend, ArmMeasurement
+from aerial_tapearm.arm.kinematics import (
+    KinematicLimits,
+    actuator_rates,
+    cable_lengths_exact,
+    forward,
+    inputs_from_lengths,
+    lengths_from_inputs,
+)
+from aerial_tapearm.arm.spec import ArmSpec
+from aerial_tapearm.arm.tape import GRAVITY_M_S2, BendStatics, bend_statics
+from aerial_tapearm.errors import UnreachableError, UserError
+
+
+class CommandRefused(UserError):
+    """The driver refuses a command; the message says why (which limit, by how much)."""
+
+
+class Mode(enum.Enum):
+    """What the driver is doing."""
+
+    IDLE = "idle"  # not activated
+    HOLD = "hold"  # holding the reference still
+    MOVE = "move"  # following a planned motion to a goal
+    RATE = "rate"  # following commanded rates
+
+
+class Gripper(enum.Enum):
+    """The gripper's state as the driver knows it."""
+
+    OPEN = "open"
+    CLOSED = "closed"  # closed with nothing sensed between the fingers
+    HOLDING = "holding"  # closed on an object
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    """Tuning of the driver (not of the arm: the arm's limits are in its spec).
+
+    Attributes:
+        command_timeout_s: Hold when no command arrives for this long while moving, s (None: never).
+        theta_kp: Proportional gain of the bend-angle loop, rad of cable-geometry correction per rad of error.
+        theta_ki_per_s: Integral gain of the bend-angle loop, 1/s.
+        theta_correction_max_deg: Largest correction the loop may add, deg.
+        pretension_n: Tension kept on the slack cable so the joint is held both ways, N.
+        pretension_gain_m_per_n_s: Rate at which both cables shorten per newton of missing pretension, m/(N s).
+        pretension_take_up_max_m: Largest common shortening the pretension loop may apply, m.
+        payload_kg: Mass of the object the gripper carries when holding, for the statics checks, kg.
+        buckling_safety_factor: Required ratio of buckling load to distal compression.
+        gravity_arm_m_s2: Gravity in the arm plane (x, y), m/s^2; (0, 9.81) is the arm hanging down.
+        goal_tolerance_m: Distance in actuator space at which a motion counts as arrived, m (rad for theta).
+        family_samples: Configurations tried along a target's family by the redundancy rule.
+    """
+
+    command_timeout_s: float | None = 0.5
+    theta_kp: float = 0.5
+    theta_ki_per_s: float = 4.0
+    theta_correction_max_deg: float = 15.0
+    pretension_n: float = 0.5
+    pretension_gain_m_per_n_s: float = 0.002
+    pretension_take_up_max_m: float = 0.01
+    payload_kg: float = 0.0
+    buckling_safety_factor: float = 1.5
+    gravity_arm_m_s2: tuple[float, float] = (0.0, GRAVITY_M_S2)
+    goal_tolerance_m: float = 1e-4
+    family_samples: int = 64
+
+
+@dataclass(frozen=True)
+class ArmState:
+    """The driver's state estimate, published every tick.
+
+    Attributes:
+        t_s: Time of the underlying measurement, s.
+        mode: What the driver is doing.
+        l1_m, l2_m, theta_rad: Measured configuration.
+        l1_rate_m_s, l2_rate_m_s, theta_rate_rad_s: Measured rates.
+        tip_x_m, tip_y_m: Tip position in the arm plane from the measured configuration, m.
+        reference_l1_m, reference_l2_m, reference_theta_rad: The reference being tracked.
+        cable_left_m, cable_right_m: Measured cable lengths, m.
+        cable_left_tension_n, cable_right_tension_n: Measured cable tensions, N.
+        gripper: Gripper state.
+        faults: Active faults (``command_stale``, ``cable_overtension``, backend faults).
+        arrived: True when the last motion goal has been reached by the reference.
+    """
+
+    t_s: float
+    mode: Mode
+    l1_m: float
+    l2_m: float
+    theta_rad: float
+    l1_rate_m_s: float
+    l2_rate_m_s: float
+    theta_rate_rad_s: float
+    tip_x_m: float
+    tip_y_m: float
+    reference_l1_m: float
+    reference_l2_m: float
+    reference_theta_rad: float
+    cable_left_m: float
+    cable_right_m: float
+    cable_left_tension_n: float
+    cable_right_tension_n: float
+    gripper: Gripper
+    faults: frozenset[str] = field(default_factory=frozenset)
+    arrived: bool = True
+
+
+@dataclass
+class _Motion:
+    """A straight-line motion in (q1, q2, theta) with a 1-D trapezoidal speed profile along it."""
+
+    goal: np.ndarray
+    speed: float = 0.0  # along the path, in normalised units per s
+
+
+class ArmDriver:
+    """The arm driver. Call :meth:`update` once per control tick.
+
+    Args:
+        spec: The arm spec (limits, geometry).
+        backend: The backend that moves the arm.
+        config: Driver tuning.
+    """
+
+    def __init__(self, spec: ArmSpec, backend: ArmBackend, config: DriverConfig | None = None) -> None:
+        self.spec = spec
+        self.backend = backend
+        self.config = config or DriverConfig()
+        g = spec.geometry
+        self.limits = KinematicLimits.from_spec(spec)
+        lim = spec.limits
+        self._theta_cmd_max = math.radians(g.hinge_limit_deg - lim.hinge_soft_margin_deg)
+        # per-axis limits in (q1, q2, theta)
+        self._vmax = np.array([lim.extension_rate_max_m_s, lim.node_rate_max_m_s, math.radians(lim.bend_rate_max_deg_s)])
+        self._amax = np.array([lim.extension_accel_max_m_s2, lim.node_accel_max_m_s2, 4.0 * math.radians(lim.bend_rate_max_deg_s)])
+        self._ref = np.zeros(3)
+        self._ref_vel = np.zeros(3)
+        self._rate_cmd = np.zeros(3)
+        self._motion: _Motion | None = None
+        self._queue: list[np.ndarray] = []
+        self._mode = Mode.IDLE
+        self._theta_integral = 0.0
+        self._take_up_m = 0.0
+        self._gripper_closed = False
+        self._last_command_t: float | None = None
+        self._t = 0.0
+        self._faults: set[str] = set()
+        self._last_meas: ArmMeasurement | None = None
+        self._last_state: ArmState | None = None
+
+    # ----------------------------------------------------------------- lifecycle
+    def activate(self) -> ArmState:
+        """Configure and activate the backend; the reference starts at the measured configuration."""
+        self.backend.configure(self.spec)
+        self.backend.activate()
+        meas = self.backend.read()
+        self._t = meas.t_s
+        self._ref = self._q_from_config(meas.l1_m, meas.l2_m, meas.theta_rad)
+        self._ref_vel[:] = 0.0
+        self._mode = Mode.HOLD
+        self._last_command_t = meas.t_s
+        self._last_meas = meas
+        self._write(meas, 0.0)
+        self._last_state = self._state(meas)
+        return self._last_state
+
+    def deactivate(self) -> None:
+        """Stop and deactivate the backend."""
+        self.backend.deactivate()
+        self._mode = Mode.IDLE
+
+    # ----------------------------------------------------------------- commands
+    def command_joint(self, l1_m: float, l2_m: float, theta_rad: float) -> None:
+        """Move to a configuration. Re-sending the current goal only refreshes the watchdog.
+
+        Raises:
+            CommandRefused: Outside a limit or a load the tape cannot hold.
+        """
+        self._check_config(l1_m, l2_m, theta_rad)
+        goal = self._q_from_config(l1_m, l2_m, theta_rad)
+        self._touch()
+        if self._mode is Mode.MOVE and self._motion is not None and np.allclose(goal, self._motion.goal, atol=1e-12) and not self._queue:
+            return
+        self._queue = []
+        self._start_motion(goal)
+
+    def plan_task(self, x_m: float, y_m: float, l1_m: float | None = None, theta_rad: float | None = None) -> tuple[float, float, float]:
+        """The configuration the driver would use for a tip target (see the module's redundancy rule).
+
+        Args:
+            x_m, y_m: Tip target in the arm plane, m.
+            l1_m: Use this proximal length (then theta follows).
+            theta_rad: Use this bend angle (then l1 follows).
+
+        Returns:
+            (l1_m, l2_m, theta_rad).
+
+        Raises:
+            CommandRefused: Unreachable, or no configuration holds the load.
+        """
+        lim = replace(self.limits, theta_max_rad=self._theta_cmd_max)
+        try:
+            if l1_m is not None and theta_rad is not None:
+                raise CommandRefused("give l1 or theta for a task-space target, not both")
+            if l1_m is not None:
+                c = ik.solve_given_l1(x_m, y_m, l1_m, lim)
+            elif theta_rad is not None:
+                c = ik.solve_given_theta(x_m, y_m, theta_rad, lim)
+            else:
+                return self._choose_from_family(x_m, y_m, lim)
+        except UnreachableError as exc:
+            raise CommandRefused(str(exc)) from None
+        out = (float(c.l1_m), float(c.l2_m), float(c.theta_rad))
+        self._check_config(*out)
+        return out
+
+    def command_task(self, x_m: float, y_m: float, l1_m: float | None = None, theta_rad: float | None = None) -> tuple[float, float, float]:
+        """Move the tip to (x, y) in the arm plane; returns the chosen configuration (see :meth:`plan_task`)."""
+        cfg = self.plan_task(x_m, y_m, l1_m, theta_rad)
+        self.command_joint(*cfg)
+        return cfg
+
+    def command_rates(self, l1_rate_m_s: float, l2_rate_m_s: float, theta_rate_rad_s: float) -> None:
+        """Move at given rates of (l1, l2, theta), acceleration-limited; stops at the limits.
+
+        ``command_rates(0, v, 0)`` is the paper's stationary bend point; ``command_rates(v, 0, 0)`` extends
+        or retracts the proximal section at constant theta.
+        """
+        for name, v in (("l1_rate_m_s", l1_rate_m_s), ("l2_rate_m_s", l2_rate_m_s), ("theta_rate_rad_s", theta_rate_rad_s)):
+            if not math.isfinite(v):
+                raise CommandRefused(f"{name} = {v} is not a finite number")
+        q1d = l1_rate_m_s + l2_rate_m_s
+        q2d = -l2_rate_m_s
+        self._rate_cmd = np.array([q1d, q2d, theta_rate_rad_s])
+        over = np.abs(self._rate_cmd) > self._vmax * (1 + 1e-9)
+        if over.any():
+            names = np.array(["tape growth q1 rate", "node rate", "bend rate"])[over]
+            raise CommandRefused(f"rate beyond the arm's limit: {', '.join(names)} (limits {self._vmax[0]:g} m/s, {self._vmax[1]:g} m/s, {math.degrees(self._vmax[2]):g} deg/s)")
+        self._touch()
+        self._motion = None
+        self._queue = []
+        self._mode = Mode.RATE
+
+    def stationary_bend(self, l2_rate_m_s: float) -> None:
+        """The paper's stationary bend point: change l2 at a rate with l1 and theta held."""
+        self.command_rates(0.0, l2_rate_m_s, 0.0)
+
+    def constant_theta_extension(self, extension_rate_m_s: float) -> None:
+        """The paper's constant bend angle while the tape grows (positive) or retracts (negative)."""
+        self.command_rates(extension_rate_m_s, 0.0, 0.0)
+
+    def hold(self) -> None:
+        """Stop where the reference is (decelerating within the limits) and hold."""
+        self._touch()
+        self._queue = []
+        self._rate_cmd[:] = 0.0
+        self._mode = Mode.RATE  # decelerate to zero rate, then HOLD
+
+    def stow(self) -> None:
+        """Straighten at the current lengths, then retract to the stowed (initial) configuration."""
+        g = self.spec.geometry
+        l1, l2, _ = self._config_from_q(self._ref)
+        self._touch()
+        first = self._q_from_config(l1, l2, 0.0)
+        self._start_motion(first)
+        self._queue = [self._q_from_config(g.l1_initial_m, g.l2_initial_m, 0.0)]
+
+    def grab(self) -> None:
+        """Close the gripper."""
+        self._touch()
+        self._gripper_closed = True
+
+    def release(self) -> None:
+        """Open the gripper."""
+        self._touch()
+        self._gripper_closed = False
+
+    def keepalive(self) -> None:
+        """Refresh the stale-command watchdog without changing the command."""
+        self._touch()
+
+    # ----------------------------------------------------------------- the tick
+    def update(self, dt_s: float) -> ArmState:
+        """Run one control tick: read, advance the reference, close the loops, write.
+
+        Args:
+            dt_s: Time since the previous tick, s.
+
+        Returns:
+            The state estimate.
+        """
+        meas = self.backend.read()
+        self._t = meas.t_s
+        self._last_meas = meas
+        if self._mode is Mode.IDLE:
+            self._last_state = self._state(meas)
+            return self._last_state
+        self._watchdog(meas.t_s)
+        self._advance_reference(dt_s)
+        self._check_tensions(meas)
+        self._write(meas, dt_s)
+        self._last_state = self._state(meas)
+        return self._last_state
+
+    @property
+    def state(self) -> ArmState | None:
+        """The state of the last tick."""
+        return self._last_state
+
+    @property
+    def mode(self) -> Mode:
+        """What the driver is doing."""
+        return self._mode
+
+    @property
+    def faults(self) -> frozenset[str]:
+        """Active driver faults."""
+        return frozenset(self._faults)
+
+    # ----------------------------------------------------------------- internals
+    def _touch(self) -> None:
+        self._last_command_t = self._t
+        if "command_stale" in self._faults:
+            self._faults.discard("command_stale")
+
+    def _watchdog(self, t_s: float) -> None:
+        timeout = self.config.command_timeout_s
+        if timeout is None or self._last_command_t is None:
+            return
+        moving = self._mode in (Mode.MOVE, Mode.RATE) and (self._motion is not None or np.any(self._rate_cmd != 0.0))
+        if t_s - self._last_command_t > timeout and moving:
+            self._faults.add("command_stale")
+            self._queue = []
+            self._motion = None
+            self._rate_cmd[:] = 0.0
+            self._mode = Mode.RATE  # decelerate, then hold
+
+    def _start_motion(self, goal: np.ndarray) -> None:
+        direction = goal - self._ref
+        dist = float(np.linalg.norm(direction / self._vmax))
+        speed = 0.0
+        if dist > 0 and np.any(self._ref_vel != 0.0):
+            u = direction / self._vmax / dist
+            speed = max(0.0, float(np.dot(self._ref_vel / self._vmax, u)))
+        self._motion = _Motion(goal=goal, speed=speed)
+        self._mode = Mode.MOVE
+
+    def _advance_reference(self, dt: float) -> None:
+        if dt <= 0.0:
+            return
+        if self._mode is Mode.MOVE and self._motion is not None:
+            m = self._motion
+            # Work in coordinates normalised by the axes' rate limits (units of s), so that a unit path
+            # speed drives the tightest axis at its limit.
+            if np.all(np.abs(m.goal - self._ref) <= self.config.goal_tolerance_m):
+                self._ref = m.goal.copy()
+                self._ref_vel[:] = 0.0
+                if self._queue:
+                    self._start_motion(self._queue.pop(0))
+                else:
+                    self._motion = None
+                    self._mode = Mode.HOLD
+                return
+            delta = (m.goal - self._ref) / self._vmax
+            dist = float(np.linalg.norm(delta))
+            u = delta / dist
+            au = np.abs(u)
+            v_path = 1.0 / float(au.max())
+            moving_axes = au > 0
+            a_path = float(np.min(self._amax[moving_axes] / (au[moving_axes] * self._vmax[moving_axes])))
+            v = min(m.speed + a_path * dt, v_path, math.sqrt(2.0 * a_path * dist))
+            step = min(v * dt, dist)
+            self._ref = self._ref + u * step * self._vmax
+            self._ref_vel = u * v * self._vmax
+            m.speed = v
+        elif self._mode is Mode.RATE:
+            dv = np.clip(self._rate_cmd - self._ref_vel, -self._amax * dt, self._amax * dt)
+            self._ref_vel = self._ref_vel + dv
+            new = self._ref + self._ref_vel * dt
+            new, hit = self._clamp_q(new)
+            self._ref_vel[hit] = 0.0
+            self._ref = new
+            if not np.any(self._rate_cmd) and not np.any(self._ref_vel):
+                self._mode = Mode.HOLD
+        else:
+            self._ref_vel[:] = 0.0
+
+    def _clamp_q(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Clamp a reference to the kinematic limits; returns it and which axes were clamped."""
+        l1, l2, th = self._config_from_q(q)
+        lim = self.limits
+        hit = np.zeros(3, dtype=bool)
+        th_c = float(np.clip(th, -self._theta_cmd_max, self._theta_cmd_max))
+        hit[2] = th_c != th
+        l2_c = max(l2, lim.l2_min_m)
+        l1_c = max(l1, lim.l1_min_m)
+        if l1_c + l2_c > lim.length_max_m:
+            l1_c = lim.length_max_m - l2_c
+        if (l1_c, l2_c) != (l1, l2):
+            hit[0] = hit[1] = True
+        return self._q_from_config(l1_c, l2_c, th_c), hit
+
+    def _q_from_config(self, l1_m: float, l2_m: float, theta_rad: float) -> np.ndarray:
+        g = self.spec.geometry
+        q1, q2 = inputs_from_lengths(l1_m, l2_m, g.l1_initial_m, g.l2_initial_m)
+        return np.array([float(q1), float(q2), float(theta_rad)])
+
+    def _config_from_q(self, q: np.ndarray) -> tuple[float, float, float]:
+        g = self.spec.geometry
+        l1, l2 = lengths_from_inputs(q[0], q[1], g.l1_initial_m, g.l2_initial_m)
+        return float(l1), float(l2), float(q[2])
+
+    def _statics(self, l2_m: float, theta_rad: float) -> BendStatics:
+        payload = self.config.payload_kg if self._gripper_closed else 0.0
+        return bend_statics(self.spec, l2_m, theta_rad, tip_mass_kg=self.spec.mass.tip_mount_kg + payload, gravity_arm_m_s2=self.config.gravity_arm_m_s2)
+
+    def _check_config(self, l1_m: float, l2_m: float, theta_rad: float) -> None:
+        for name, v in (("l1_m", l1_m), ("l2_m", l2_m), ("theta_rad", theta_rad)):
+            if not math.isfinite(v):
+                raise CommandRefused(f"{name} = {v} is not a finite number")
+        lim = self.limits
+        g = self.spec.geometry
+        if abs(theta_rad) > self._theta_cmd_max + 1e-12:
+            raise CommandRefused(f"theta = {math.degrees(theta_rad):.2f} deg is beyond the hinge limit less its soft margin, +-{math.degrees(self._theta_cmd_max):.1f} deg")
+        if l1_m < lim.l1_min_m - 1e-12:
+            raise CommandRefused(f"l1 = {l1_m:.4f} m is below l1_min = {lim.l1_min_m:g} m (the tape must exit the node)")
+        if l2_m < lim.l2_min_m - 1e-12:
+            raise CommandRefused(f"l2 = {l2_m:.4f} m is below l2_min = {lim.l2_min_m:g} m")
+        if l1_m + l2_m > lim.length_max_m + 1e-12:
+            raise CommandRefused(f"l1 + l2 = {l1_m + l2_m:.3f} m exceeds the tape available, {lim.length_max_m:g} m ({g.tape_length_m:g} m less {g.tape_reserve_m:g} m on the reel)")
+        s = self._statics(l2_m, theta_rad)
+        tmax = self.spec.limits.cable_tension_max_n
+        if s.tension_n > tmax:
+            raise CommandRefused(f"the bend needs {s.tension_n:.1f} N of cable tension, more than the {tmax:g} N limit (l2 = {l2_m:.3f} m, theta = {math.degrees(theta_rad):.1f} deg)")
+        allowed = s.buckling_load_n / self.config.buckling_safety_factor
+        if s.distal_compression_n > allowed:
+            raise CommandRefused(
+                f"the distal tape would buckle: {s.distal_compression_n:.1f} N of compression against a buckling load of {s.buckling_load_n:.1f} N "
+                f"(safety factor {self.config.buckling_safety_factor:g}; shorten l2 or reduce theta)"
+            )
+
+    def _choose_from_family(self, x_m: float, y_m: float, lim: KinematicLimits) -> tuple[float, float, float]:
+        try:
+            family = ik.solve_family(x_m, y_m, lim, self.config.family_samples)
+        except UnreachableError as exc:
+            raise CommandRefused(str(exc)) from None
+        reasons: list[str] = []
+        for c in family:
+            cfg = (float(c.l1_m), float(c.l2_m), float(c.theta_rad))
+            try:
+                self._check_config(*cfg)
+                return cfg
+            except CommandRefused as exc:
+                reasons.append(str(exc))
+        raise CommandRefused(
+            f"no configuration reaching (x={x_m:g} m, y={y_m:g} m) holds the load; node at l1_min: {reasons[0]}; node lowest: {reasons[-1]}"
+        )
+
+    def _check_tensions(self, meas: ArmMeasurement) -> None:
+        tmax = self.spec.limits.cable_tension_max_n
+        if max(meas.cable_left_tension_n, meas.cable_right_tension_n) > tmax:
+            self._faults.add("cable_overtension")
+        else:
+            self._faults.discard("cable_overtension")
+
+    def _write(self, meas: ArmMeasurement, dt: float) -> None:
+        cfg = self.config
+        l1, l2, th_ref = self._config_from_q(self._ref)
+        # bend-angle loop: PI on the measured angle, acting through the cable geometry
+        err = th_ref - meas.theta_rad
+        lim_corr = math.radians(cfg.theta_correction_max_deg)
+        if dt > 0:
+            self._theta_integral = float(np.clip(self._theta_integral + cfg.theta_ki_per_s * err * dt, -lim_corr, lim_corr))
+        corr = float(np.clip(cfg.theta_kp * err + self._theta_integral, -lim_corr, lim_corr))
+        th_cmd = th_ref + corr
+        # pretension loop: shorten both cables until the slacker one carries the pretension
+        slack = min(meas.cable_left_tension_n, meas.cable_right_tension_n)
+        if dt > 0:
+            self._take_up_m = float(np.clip(self._take_up_m + cfg.pretension_gain_m_per_n_s * (cfg.pretension_n - slack) * dt, 0.0, cfg.pretension_take_up_max_m))
+        d = self.spec.geometry.cable_offset_m
+        cl, cr = cable_lengths_exact(l1, l2, th_cmd, d)
+        rates = actuator_rates(l1, l2, th_ref, *self._rates_from_ref_vel(), d)
+        self.backend.write(
+            ActuatorCommand(
+                q1_m=float(self._ref[0]),
+                q2_m=float(self._ref[1]),
+                cable_left_m=float(cl) - self._take_up_m,
+                cable_right_m=float(cr) - self._take_up_m,
+                gripper_closed=self._gripper_closed,
+                q1_rate_m_s=float(rates.extension_rate_m_s),
+                q2_rate_m_s=float(rates.node_rate_m_s),
+                cable_left_rate_m_s=float(rates.cable_left_rate_m_s),
+                cable_right_rate_m_s=float(rates.cable_right_rate_m_s),
+            )
+        )
+
+    def _rates_from_ref_vel(self) -> tuple[float, float, float]:
+        q1d, q2d, thd = (float(v) for v in self._ref_vel)
+        return q1d + q2d, -q2d, thd
+
+    def _state(self, meas: ArmMeasurement) -> ArmState:
+        x, y = forward(meas.l1_m, meas.l2_m, meas.theta_rad)
+        l1r, l2r, thr = self._config_from_q(self._ref)
+        gripper = Gripper.OPEN
+        if meas.gripper_closed:
+            gripper = Gripper.HOLDING if meas.gripper_holding else Gripper.CLOSED
+        return ArmState(
+            t_s=meas.t_s,
+            mode=self._mode,
+            l1_m=meas.l1_m,
+            l2_m=meas.l2_m,
+            theta_rad=meas.theta_rad,
+            l1_rate_m_s=meas.l1_rate_m_s,
+            l2_rate_m_s=meas.l2_rate_m_s,
+            theta_rate_rad_s=meas.theta_rate_rad_s,
+            tip_x_m=float(x),
+            tip_y_m=float(y),
+            reference_l1_m=l1r,
+            reference_l2_m=l2r,
+            reference_theta_rad=thr,
+            cable_left_m=meas.cable_left_m,
+            cable_right_m=meas.cable_right_m,
+            cable_left_tension_n=meas.cable_left_tension_n,
+            cable_right_tension_n=meas.cable_right_tension_n,
+            gripper=gripper,
+            faults=frozenset(self._faults) | meas.faults,
+            arrived=self._motion is None and not self._queue,
+        )

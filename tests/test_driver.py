@@ -1,0 +1,227 @@
+"""The arm driver: one contract suite over every backend, and the driver's own rules (limits, redundancy, watchdog)."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+
+import numpy as np
+import pytest
+
+from aerial_tapearm.arm.backend import BackendUnavailable, make_backend
+from aerial_tapearm.arm.driver import ArmDriver, CommandRefused, DriverConfig, Gripper, Mode
+from aerial_tapearm.arm.spec import ArmSpec
+from aerial_tapearm.arm.tape import bend_statics
+
+DT_S = 0.01
+
+
+def _backend_params() -> list:
+    params = [pytest.param("mock", id="mock")]
+    if importlib.util.find_spec("aerial_tapearm.sim.arm_backend") is not None:
+        params.append(pytest.param("mujoco", id="mujoco"))
+    return params
+
+
+# Tolerances per backend: the mock mirrors commands exactly; MuJoCo is physics (drive servo stiffness,
+# joint compliance, the bend-angle loop's settling), see the MuJoCo backend's docstring.
+TOL = {"mock": {"length_m": 1e-6, "theta_deg": 1e-3}, "mujoco": {"length_m": 0.01, "theta_deg": 1.0}}
+
+
+def make_driver(name: str, spec: ArmSpec, **cfg) -> ArmDriver:
+    backend = make_backend(name, dt_s=DT_S) if name == "mock" else make_backend(name, control_dt_s=DT_S)
+    config = DriverConfig(**({"command_timeout_s": None} | cfg))
+    driver = ArmDriver(spec, backend, config)
+    driver.activate()
+    return driver
+
+
+def run_until_arrived(driver: ArmDriver, t_max_s: float) -> list:
+    states = []
+    for _ in range(int(t_max_s / DT_S)):
+        s = driver.update(DT_S)
+        states.append(s)
+        if s.arrived and driver.mode is Mode.HOLD:
+            break
+    return states
+
+
+def settle(driver: ArmDriver, t_s: float) -> list:
+    return [driver.update(DT_S) for _ in range(int(t_s / DT_S))]
+
+
+@pytest.fixture(params=_backend_params())
+def backend_name(request: pytest.FixtureRequest) -> str:
+    return request.param
+
+
+def test_activate_starts_holding_the_stowed_configuration(backend_name: str, arm_spec: ArmSpec) -> None:
+    d = make_driver(backend_name, arm_spec)
+    s = settle(d, 0.2)[-1]
+    tol = TOL[backend_name]
+    assert d.mode is Mode.HOLD
+    assert s.l1_m == pytest.approx(arm_spec.geometry.l1_initial_m, abs=tol["length_m"])
+    assert s.l2_m == pytest.approx(arm_spec.geometry.l2_initial_m, abs=tol["length_m"])
+    assert math.degrees(s.theta_rad) == pytest.approx(0.0, abs=tol["theta_deg"])
+    assert all(math.isfinite(v) for v in (s.tip_x_m, s.tip_y_m, s.cable_left_m, s.cable_right_tension_n))
+
+
+def test_joint_move_arrives_within_rate_and_acceleration_limits(backend_name: str, arm_spec: ArmSpec) -> None:
+    d = make_driver(backend_name, arm_spec)
+    goal = (0.5, 0.3, math.radians(20.0))
+    d.command_joint(*goal)
+    states = run_until_arrived(d, 30.0)
+    states += settle(d, 1.5)
+    s = states[-1]
+    tol = TOL[backend_name]
+    assert s.arrived
+    assert s.l1_m == pytest.approx(goal[0], abs=tol["length_m"])
+    assert s.l2_m == pytest.approx(goal[1], abs=tol["length_m"])
+    assert math.degrees(s.theta_rad) == pytest.approx(20.0, abs=tol["theta_deg"])
+    # The reference never exceeds the spec's rate limits (1% for the discrete differences).
+    ref = np.array([[x.reference_l1_m + x.reference_l2_m, -x.reference_l2_m, x.reference_theta_rad] for x in states])
+    rates = np.abs(np.diff(ref, axis=0)) / DT_S
+    lim = arm_spec.limits
+    assert rates[:, 0].max() <= lim.extension_rate_max_m_s * 1.01
+    assert rates[:, 1].max() <= lim.node_rate_max_m_s * 1.01
+    assert rates[:, 2].max() <= math.radians(lim.bend_rate_max_deg_s) * 1.01
+
+
+def test_stationary_bend_point_keeps_l1(backend_name: str, arm_spec: ArmSpec) -> None:
+    """The paper's Fig. 7a: l2 shortens while l1 stays (within 5 mm, the issue's demonstration threshold)."""
+    d = make_driver(backend_name, arm_spec)
+    d.command_joint(0.4, 0.6, math.radians(15.0))
+    run_until_arrived(d, 40.0)
+    settle(d, 1.0)
+    d.command_joint(0.4, 0.25, math.radians(15.0))
+    states = run_until_arrived(d, 30.0) + settle(d, 1.0)
+    l1 = np.array([s.l1_m for s in states])
+    assert np.max(np.abs(l1 - 0.4)) < 0.005
+    assert states[-1].l2_m == pytest.approx(0.25, abs=TOL[backend_name]["length_m"])
+
+
+def test_constant_theta_retraction(backend_name: str, arm_spec: ArmSpec) -> None:
+    """The paper's Fig. 6a: theta held at 22 deg (within 1.5 deg) while the tape retracts until l1 = l1_min."""
+    d = make_driver(backend_name, arm_spec)
+    d.command_joint(0.6, 0.3, math.radians(22.0))
+    run_until_arrived(d, 40.0)
+    settle(d, 1.5)
+    d.constant_theta_extension(-0.1)
+    states = []
+    for _ in range(int(10.0 / DT_S)):
+        states.append(d.update(DT_S))
+        d.keepalive()
+    theta = np.degrees([s.theta_rad for s in states])
+    assert np.max(np.abs(theta - 22.0)) < 1.5
+    assert states[-1].l1_m == pytest.approx(arm_spec.geometry.l1_min_m, abs=TOL[backend_name]["length_m"] + 1e-3)
+
+
+def test_refused_commands_change_nothing(backend_name: str, arm_spec: ArmSpec) -> None:
+    d = make_driver(backend_name, arm_spec)
+    before = settle(d, 0.1)[-1]
+    for cmd, fragment in (
+        (lambda: d.command_joint(0.5, 0.5, math.radians(54.0)), "hinge limit"),
+        (lambda: d.command_joint(0.05, 0.5, 0.0), "l1_min"),
+        (lambda: d.command_joint(4.0, 4.0, 0.0), "tape available"),
+        (lambda: d.command_task(2.0, 0.2), "unreachable"),
+        (lambda: d.command_rates(0.0, 0.0, math.radians(90.0)), "bend rate"),
+    ):
+        with pytest.raises(CommandRefused, match=fragment):
+            cmd()
+    after = settle(d, 0.2)[-1]
+    assert d.mode is Mode.HOLD
+    assert after.reference_l1_m == pytest.approx(before.reference_l1_m)
+    assert after.reference_l2_m == pytest.approx(before.reference_l2_m)
+
+
+def test_watchdog_holds_on_stale_commands_and_resumes(backend_name: str, arm_spec: ArmSpec) -> None:
+    d = make_driver(backend_name, arm_spec, command_timeout_s=0.3)
+    d.command_rates(0.05, 0.0, 0.0)
+    states = settle(d, 1.5)
+    assert "command_stale" in states[-1].faults
+    assert d.mode is Mode.HOLD
+    stale_l1 = states[-1].reference_l1_m
+    settle(d, 0.5)
+    assert d.state.reference_l1_m == pytest.approx(stale_l1)  # held
+    d.command_rates(0.05, 0.0, 0.0)
+    s = d.update(DT_S)
+    assert "command_stale" not in s.faults
+    for _ in range(20):
+        d.keepalive()
+        s = d.update(DT_S)
+    assert s.reference_l1_m > stale_l1
+
+
+def test_stow_straightens_then_retracts(backend_name: str, arm_spec: ArmSpec) -> None:
+    d = make_driver(backend_name, arm_spec)
+    d.command_joint(0.5, 0.2, math.radians(-25.0))
+    run_until_arrived(d, 30.0)
+    d.stow()
+    states = run_until_arrived(d, 60.0) + settle(d, 1.0)
+    g = arm_spec.geometry
+    tol = TOL[backend_name]
+    assert states[-1].l1_m == pytest.approx(g.l1_initial_m, abs=tol["length_m"])
+    assert states[-1].l2_m == pytest.approx(g.l2_initial_m, abs=tol["length_m"])
+    assert math.degrees(states[-1].theta_rad) == pytest.approx(0.0, abs=tol["theta_deg"])
+    # straightened before retracting: by the time l1 has shrunk by 10 cm, the bend is gone
+    first_retract = next(s for s in states if s.reference_l1_m < 0.4)
+    assert abs(first_retract.reference_theta_rad) < 1e-9
+
+
+def test_gripper_commands_reach_the_backend(backend_name: str, arm_spec: ArmSpec) -> None:
+    d = make_driver(backend_name, arm_spec)
+    d.grab()
+    s = settle(d, 0.5)[-1]
+    assert s.gripper in (Gripper.CLOSED, Gripper.HOLDING)
+    d.release()
+    s = settle(d, 0.5)[-1]
+    assert s.gripper is Gripper.OPEN
+
+
+# ---------------------------------------------------------------- driver rules (backend-independent)
+
+
+def test_redundancy_rule_unloaded_takes_min_angle(arm_spec: ArmSpec) -> None:
+    d = make_driver("mock", arm_spec)
+    l1, l2, th = d.plan_task(0.229, 0.838)
+    assert l1 == pytest.approx(arm_spec.geometry.l1_min_m)
+
+
+def test_redundancy_rule_loaded_moves_node_down_and_holds(arm_spec: ArmSpec) -> None:
+    """With 0.2 kg in the gripper at a lateral offset the min-angle configuration's long distal column
+    would buckle under the cable's compression; the rule moves the node down until it holds."""
+    d = make_driver("mock", arm_spec, payload_kg=0.2)
+    d.grab()
+    x, y = 0.15, 1.2
+    l1, l2, th = d.plan_task(x, y)
+    assert l1 > arm_spec.geometry.l1_min_m + 0.05
+    s = bend_statics(arm_spec, l2, th, tip_mass_kg=arm_spec.mass.tip_mount_kg + 0.2)
+    assert s.distal_compression_n <= s.buckling_load_n / 1.5
+    assert s.tension_n <= arm_spec.limits.cable_tension_max_n
+    # and the min-angle configuration is indeed one the tape cannot hold
+    with pytest.raises(CommandRefused, match="buckle|tension"):
+        d.plan_task(x, y, l1_m=arm_spec.geometry.l1_min_m)
+
+
+def test_no_configuration_holds_is_refused_with_reasons(arm_spec: ArmSpec) -> None:
+    d = make_driver("mock", arm_spec, payload_kg=0.2)
+    d.grab()
+    with pytest.raises(CommandRefused, match="no configuration .* holds the load"):
+        d.plan_task(0.6, 1.0)
+
+
+def test_unknown_backend_names_known_ones() -> None:
+    with pytest.raises(BackendUnavailable, match="mock"):
+        make_backend("warp_drive")
+
+
+def test_driver_imports_neither_mujoco_nor_zenoh() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; import aerial_tapearm.arm.driver, aerial_tapearm.arm.backend, aerial_tapearm.arm.backends.mock;"
+        "bad = [m for m in ('mujoco', 'zenoh') if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr
