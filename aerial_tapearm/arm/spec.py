@@ -10,7 +10,7 @@ from typing import Any
 
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.resources import resolve_model_file
-from aerial_tapearm.specfile import Provenance, load_section, qfield, read_toml
+from aerial_tapearm.specfile import Provenance, load_section, qfield, quantity, read_toml
 
 SCHEMA = "tapearm.arm/1"
 DEFAULT_ARM = "pinched_tape_arm"
@@ -90,6 +90,11 @@ class ArmModelOptions:
     cable_servo_kp_n_m: float = qfield(1.0, 1e8)
     drive_armature_kg: float = qfield(0.0, 100.0)
     bend_damping_ratio: float = qfield(0.0, 10.0)
+    # Added with the MuJoCo model (aerial_tapearm/sim/arm_mjcf.py); defaults keep older arm.toml files valid.
+    drive_damping_ratio: float = field(default=1.0, metadata=quantity(0.0, 10.0))
+    pinch_damping_ratio: float = field(default=0.5, metadata=quantity(0.0, 10.0))
+    hinge_omega_dt_max: float = field(default=0.5, metadata=quantity(0.01, 1.0))
+    housing_half_size_m: float = field(default=0.05, metadata=quantity(0.001, 1.0))
 
 
 _SECTIONS: dict[str, type] = {

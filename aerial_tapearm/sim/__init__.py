@@ -1,0 +1,1 @@
+"""MuJoCo simulation of the arm: MJCF generation, scenes and the physics wrapper."""

@@ -1,0 +1,439 @@
+"""Physics wrapper of the arm model: named accessors, commands, run-time tape properties, settling.
+
+The only module that indexes MuJoCo's qpos, qvel, ctrl and model arrays by number (dm_control style).
+Quantities are in the arm plane of :mod:`aerial_tapearm.frames` unless a name says otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from aerial_tapearm.arm.kinematics import cable_lengths_exact, inputs_from_lengths
+from aerial_tapearm.arm.spec import ArmSpec
+from aerial_tapearm.arm.tape import bend_statics
+from aerial_tapearm.errors import SpecError, TapeArmError
+from aerial_tapearm.frames import base_to_arm_plane
+from aerial_tapearm.sim.arm_mjcf import (
+    NUMERIC_L1_REF,
+    NUMERIC_L2_REF,
+    NUMERIC_SEGMENTS,
+    ArmLayout,
+    BodyProps,
+    arm_layout,
+    hinge_names,
+    slide_names,
+    slide_ratios,
+)
+
+Array = NDArray[np.float64]
+
+
+class SimulationError(TapeArmError):
+    """MuJoCo reported a warning (instability, bad state) or the state is no longer finite."""
+
+
+def _id(model: mujoco.MjModel, objtype: mujoco.mjtObj, name: str) -> int:
+    i = mujoco.mj_name2id(model, objtype, name)
+    if i < 0:
+        raise SpecError("<mujoco model>", name, f"the model has no {objtype.name[6:].lower()} named {name!r}; was it built by aerial_tapearm.sim.arm_mjcf?")
+    return i
+
+
+@dataclass(frozen=True)
+class SettleResult:
+    """Outcome of :meth:`ArmPhysics.settle`.
+
+    Attributes:
+        theta_error_rad: Commanded minus measured pinch angle at the end, rad.
+        pulling_side: +1 right cable pulls, -1 left.
+        tension_n: Tension of the pulling cable at the end, N.
+        max_speed: Largest |qvel| at the end (m/s or rad/s).
+    """
+
+    theta_error_rad: float
+    pulling_side: int
+    tension_n: float
+    max_speed: float
+
+
+class ArmPhysics:
+    """Named access to the arm in a compiled MuJoCo model.
+
+    Args:
+        model: A model that contains the arm of :func:`~aerial_tapearm.sim.arm_mjcf.arm_mjcf`.
+        data: Its data.
+        spec: The arm spec it was built from (tape properties for :meth:`sync_tape_properties`).
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, spec: ArmSpec) -> None:
+        self.model = model
+        self.data = data
+        self.spec = spec
+        obj = mujoco.mjtObj
+        self.l1_ref_m = float(model.numeric_data[model.numeric_adr[_id(model, obj.mjOBJ_NUMERIC, NUMERIC_L1_REF)]])
+        self.l2_ref_m = float(model.numeric_data[model.numeric_adr[_id(model, obj.mjOBJ_NUMERIC, NUMERIC_L2_REF)]])
+        n = int(model.numeric_data[model.numeric_adr[_id(model, obj.mjOBJ_NUMERIC, NUMERIC_SEGMENTS)]])
+        if n != spec.model.segments_per_section:
+            raise SpecError(spec.source_path or spec.name, "model.segments_per_section", f"= {spec.model.segments_per_section} but the model was built with {n}")
+        self.segments = n
+        self.dt_s = float(model.opt.timestep)
+        prox_slides, dist_slides = slide_names(n)
+        self._ratios = np.array(slide_ratios(n))
+        jq = lambda name: int(model.jnt_qposadr[_id(model, obj.mjOBJ_JOINT, name)])  # noqa: E731
+        self._prox_slide_q = np.array([jq(s) for s in prox_slides])
+        self._dist_slide_q = np.array([jq(s) for s in dist_slides])
+        self._prox_slide_v = np.array([model.jnt_dofadr[_id(model, obj.mjOBJ_JOINT, s)] for s in prox_slides])
+        self._dist_slide_v = np.array([model.jnt_dofadr[_id(model, obj.mjOBJ_JOINT, s)] for s in dist_slides])
+        ph, dh = hinge_names(n)
+        self._prox_hinge_j = [_id(model, obj.mjOBJ_JOINT, s) for s in ph]
+        self._dist_hinge_j = [_id(model, obj.mjOBJ_JOINT, s) for s in dh]
+        self._pinch_j = _id(model, obj.mjOBJ_JOINT, "pinch")
+        self._pinch_q = int(model.jnt_qposadr[self._pinch_j])
+        self._hinge_q = np.array([model.jnt_qposadr[j] for j in self._prox_hinge_j + self._dist_hinge_j])
+        self._act = {a: _id(model, obj.mjOBJ_ACTUATOR, a) for a in ("tape_extension", "node_travel", "cable_left", "cable_right")}
+        self._ten = {t: _id(model, obj.mjOBJ_TENDON, t) for t in ("tape_extension", "node_travel", "cable_left", "cable_right")}
+        self._base_b = _id(model, obj.mjOBJ_BODY, "arm_base")
+        self._tip_site = _id(model, obj.mjOBJ_SITE, "tip")
+        self._node_b = _id(model, obj.mjOBJ_BODY, "node")
+        self._bodies = {
+            "base": self._base_b,
+            "prox": [_id(model, obj.mjOBJ_BODY, f"prox_{k}") for k in range(1, n + 1)],
+            "pinch_link": _id(model, obj.mjOBJ_BODY, "pinch_link"),
+            "dist": [_id(model, obj.mjOBJ_BODY, f"dist_{k}") for k in range(1, n + 1)],
+        }
+        self._geoms = {
+            "base": _id(model, obj.mjOBJ_GEOM, "arm_base_tape"),
+            "prox": [_id(model, obj.mjOBJ_GEOM, f"prox_{k}_tape") for k in range(1, n + 1)],
+            "pinch_link": _id(model, obj.mjOBJ_GEOM, "pinch_link_tape"),
+            "dist": [_id(model, obj.mjOBJ_GEOM, f"dist_{k}_tape") for k in range(1, n + 1)],
+        }
+        self._sensor_ids = {s: _id(model, obj.mjOBJ_SENSOR, s) for s in ("mount_force", "mount_torque")}
+        # Every body in the arm's subtree (for the mass check).
+        sub = []
+        for b in range(model.nbody):
+            a = b
+            while a > 0 and a != self._base_b:
+                a = int(model.body_parentid[a])
+            if a == self._base_b:
+                sub.append(b)
+        self._arm_bodies = np.array(sub)
+        self._warnings = np.array([w.number for w in data.warning])
+        self._layout: ArmLayout | None = None
+
+    # ----------------------------------------------------------------------------------------------
+    # Construction
+
+    @classmethod
+    def from_vehicle(
+        cls, vehicle: object = "test_stand", *, arm: ArmSpec | None = None, l1_ref_m: float | None = None, l2_ref_m: float | None = None
+    ) -> "ArmPhysics":
+        """Build a vehicle's scene, compile it, and reset to its ``home`` keyframe.
+
+        Args:
+            vehicle: A :class:`~aerial_tapearm.vehicle.spec.VehicleSpec` or a vehicle name / path.
+            arm: Another arm spec to use instead of the vehicle's.
+            l1_ref_m, l2_ref_m: Reference lengths of the model, m (default: the arm's initial lengths).
+        """
+        from aerial_tapearm.sim.scene import build_scene
+        from aerial_tapearm.vehicle.spec import VehicleSpec, load_vehicle_spec
+
+        spec = vehicle if isinstance(vehicle, VehicleSpec) else load_vehicle_spec(str(vehicle))
+        arm_spec = spec.arm if arm is None else arm
+        model = mujoco.MjModel.from_xml_string(build_scene(spec, arm=arm_spec, l1_ref_m=l1_ref_m, l2_ref_m=l2_ref_m))
+        data = mujoco.MjData(model)
+        phys = cls(model, data, arm_spec)
+        phys.reset()
+        return phys
+
+    def reset(self) -> None:
+        """Reset to the ``home`` keyframe (reference lengths, straight, cables just taut) and sync properties."""
+        key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "home")
+        if key >= 0:
+            mujoco.mj_resetDataKeyframe(self.model, self.data, key)
+        else:
+            mujoco.mj_resetData(self.model, self.data)
+        self._warnings = np.array([w.number for w in self.data.warning])
+        self.sync_tape_properties()
+        mujoco.mj_forward(self.model, self.data)
+
+    # ----------------------------------------------------------------------------------------------
+    # State
+
+    @property
+    def time_s(self) -> float:
+        """Simulation time, s."""
+        return float(self.data.time)
+
+    @property
+    def l1_m(self) -> float:
+        """Measured proximal length (base to pinch point along the tape), m."""
+        return self.l1_ref_m + float(self.data.qpos[self._prox_slide_q].sum())
+
+    @property
+    def l2_m(self) -> float:
+        """Measured distal length (pinch point to tip along the tape), m."""
+        return self.l2_ref_m + float(self.data.qpos[self._dist_slide_q].sum())
+
+    @property
+    def q1_m(self) -> float:
+        """Measured tape growth q1 (length of the ``tape_extension`` tendon), m."""
+        return float(self.data.ten_length[self._ten["tape_extension"]])
+
+    @property
+    def q2_m(self) -> float:
+        """Measured node travel q2 (length of the ``node_travel`` tendon), m."""
+        return float(self.data.ten_length[self._ten["node_travel"]])
+
+    @property
+    def theta_rad(self) -> float:
+        """Measured pinch angle, rad (> 0 bends the tip towards arm-plane +x)."""
+        return float(self.data.qpos[self._pinch_q])
+
+    @property
+    def bend_angles_rad(self) -> Array:
+        """Angles of the bend hinges (tape flexure), proximal then distal, rad."""
+        return self.data.qpos[self._hinge_q].copy()
+
+    def _to_base(self, p_world: Array) -> Array:
+        r = self.data.xmat[self._base_b].reshape(3, 3)
+        return r.T @ (np.asarray(p_world) - self.data.xpos[self._base_b])
+
+    @property
+    def tip_arm_plane_m(self) -> Array:
+        """Tip position in the arm plane, (x, y), m."""
+        return base_to_arm_plane(self._to_base(self.data.site_xpos[self._tip_site]))
+
+    @property
+    def node_arm_plane_m(self) -> Array:
+        """Position of the pinch point (the ``node`` body's origin) in the arm plane, (x, y), m."""
+        return base_to_arm_plane(self._to_base(self.data.xpos[self._node_b]))
+
+    @property
+    def gravity_arm_plane_m_s2(self) -> tuple[float, float]:
+        """Gravity in the arm plane, (x, y), m/s^2 ((0, 9.81) for the arm hanging down)."""
+        r = self.data.xmat[self._base_b].reshape(3, 3)
+        g = base_to_arm_plane(r.T @ self.model.opt.gravity)
+        return float(g[0]), float(g[1])
+
+    @property
+    def cable_lengths_m(self) -> tuple[float, float]:
+        """Lengths of the left and right cables along their routing, m."""
+        return float(self.data.ten_length[self._ten["cable_left"]]), float(self.data.ten_length[self._ten["cable_right"]])
+
+    @property
+    def cable_tensions_n(self) -> tuple[float, float]:
+        """Tensions of the left and right cables, N (>= 0)."""
+        f = self.data.actuator_force
+        return max(0.0, -float(f[self._act["cable_left"]])), max(0.0, -float(f[self._act["cable_right"]]))
+
+    @property
+    def drive_forces_n(self) -> tuple[float, float]:
+        """Forces of the tape-extension and node-travel drives, N."""
+        f = self.data.actuator_force
+        return float(f[self._act["tape_extension"]]), float(f[self._act["node_travel"]])
+
+    def _read_sensor(self, name: str) -> Array:
+        i = self._sensor_ids[name]
+        adr, dim = self.model.sensor_adr[i], self.model.sensor_dim[i]
+        return self.data.sensordata[adr : adr + dim].copy()
+
+    @property
+    def mount_force_n(self) -> Array:
+        """Force the mount applies to the arm, in the ``mount`` site frame (arm base axes), N, shape (3,)."""
+        return self._read_sensor("mount_force")
+
+    @property
+    def mount_torque_nm(self) -> Array:
+        """Torque the mount applies to the arm, about the ``mount`` site, in its frame, N m, shape (3,)."""
+        return self._read_sensor("mount_torque")
+
+    @property
+    def arm_mass_kg(self) -> float:
+        """Total mass of the bodies of the arm (arm base and its subtree, with any payload), kg."""
+        return float(self.model.body_mass[self._arm_bodies].sum())
+
+    @property
+    def layout(self) -> ArmLayout:
+        """The mass and joint properties last written by :meth:`sync_tape_properties`."""
+        assert self._layout is not None
+        return self._layout
+
+    # ----------------------------------------------------------------------------------------------
+    # Commands
+
+    def command_inputs(self, q1_m: float, q2_m: float) -> None:
+        """Command the tape growth q1 and the node travel q2, m (the paper's inputs)."""
+        self.data.ctrl[self._act["tape_extension"]] = q1_m
+        self.data.ctrl[self._act["node_travel"]] = q2_m
+
+    def command_lengths(self, l1_m: float, l2_m: float) -> None:
+        """Command section lengths through q1, q2 (l1 = q1 + q2 + l1(0), l2 = -q2 + l2(0)), m."""
+        q1, q2 = inputs_from_lengths(l1_m, l2_m, self.l1_ref_m, self.l2_ref_m)
+        self.command_inputs(float(q1), float(q2))
+
+    def command_cables(self, left_m: float, right_m: float) -> None:
+        """Command the cable winches' lengths, m (a cable longer than its routing goes slack)."""
+        self.data.ctrl[self._act["cable_left"]] = left_m
+        self.data.ctrl[self._act["cable_right"]] = right_m
+
+    @property
+    def cable_commands_m(self) -> tuple[float, float]:
+        """The commanded cable lengths, m: (left, right)."""
+        return float(self.data.ctrl[self._act["cable_left"]]), float(self.data.ctrl[self._act["cable_right"]])
+
+    # ----------------------------------------------------------------------------------------------
+    # Run-time tape properties
+
+    def _write_body(self, body: int, geom: int, b: BodyProps) -> None:
+        m = self.model
+        m.body_mass[body] = b.mass_kg
+        m.body_ipos[body] = (0.0, 0.0, -b.com_m)
+        m.body_inertia[body] = b.inertia_kg_m2
+        m.geom_size[geom, 2] = b.geom_half_length_m
+        m.geom_pos[geom] = (0.0, 0.0, -b.geom_center_m)
+
+    def sync_tape_properties(self) -> None:
+        """Update the model to the measured lengths l1, l2.
+
+        Writes the segments' masses, COM offsets and inertias (the tape each represents), the tape on
+        the spool at the base (total mass conserved), the bend hinges' stiffness EI / h, armature (the
+        omega * dt bound) and damping, the pinch damping and the drives' damping. Call it whenever
+        the lengths have changed noticeably (every few milliseconds while the tape moves).
+        """
+        l1 = max(self.l1_m, 0.5 * self.spec.geometry.l1_min_m)
+        l2 = max(self.l2_m, 0.5 * self.spec.geometry.l2_min_m)
+        lay = arm_layout(self.spec, self.dt_s, l1, l2)
+        m = self.model
+        self._write_body(self._bodies["base"], self._geoms["base"], lay.base)
+        self._write_body(self._bodies["pinch_link"], self._geoms["pinch_link"], lay.pinch_link)
+        for bid, gid, b in zip(self._bodies["prox"], self._geoms["prox"], lay.prox):
+            self._write_body(bid, gid, b)
+        for bid, gid, b in zip(self._bodies["dist"], self._geoms["dist"], lay.dist):
+            self._write_body(bid, gid, b)
+        for j, hp in zip(self._prox_hinge_j + self._dist_hinge_j, lay.prox_hinges + lay.dist_hinges):
+            m.jnt_stiffness[j] = hp.stiffness_nm_rad
+            dof = m.jnt_dofadr[j]
+            m.dof_armature[dof] = hp.armature_kg_m2
+            m.dof_damping[dof] = hp.damping_nms_rad
+        m.dof_damping[m.jnt_dofadr[self._pinch_j]] = lay.pinch.damping_nms_rad
+        m.actuator_biasprm[self._act["tape_extension"], 2] = -lay.extension_kv_n_s_m
+        m.actuator_biasprm[self._act["node_travel"], 2] = -lay.node_kv_n_s_m
+        self._layout = lay
+
+    # ----------------------------------------------------------------------------------------------
+    # Stepping
+
+    def check(self) -> None:
+        """Raise :class:`SimulationError` on any new MuJoCo warning or a non-finite state."""
+        counts = np.array([w.number for w in self.data.warning])
+        new = np.nonzero(counts > self._warnings)[0]
+        if new.size:
+            names = [mujoco.mjtWarning(int(i)).name for i in new]
+            self._warnings = counts
+            raise SimulationError(f"MuJoCo warning {', '.join(names)} at t = {self.time_s:.4f} s (arm l1 = {self.l1_m:.4g} m, l2 = {self.l2_m:.4g} m)")
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            raise SimulationError(f"non-finite state at t = {self.time_s:.4f} s")
+
+    def forward(self) -> None:
+        """Recompute positions, forces and sensors without advancing time."""
+        mujoco.mj_forward(self.model, self.data)
+
+    def step(self, n: int = 1) -> None:
+        """Advance n physics steps, then check for warnings and non-finite state."""
+        for _ in range(n):
+            mujoco.mj_step(self.model, self.data)
+        self.check()
+
+    def set_configuration(self, l1_m: float, l2_m: float, theta_rad: float) -> None:
+        """Put the arm at rest at a configuration: straight sections, the pinch at theta, drives and cables commanded to it.
+
+        Writes the slides and the pinch joint directly (the bend hinges straight, velocities zero),
+        syncs the tape properties, commands q1, q2 to the lengths and both cables to their exact
+        routing lengths, and runs mj_forward. Gravity and the cables then settle it in
+        :meth:`settle` or by stepping.
+        """
+        g = self.spec.geometry
+        if not (g.l1_min_m <= l1_m and g.l2_min_m <= l2_m and l1_m + l2_m <= g.usable_tape_m):
+            raise SpecError(self.spec.source_path or self.spec.name, "geometry", f"configuration l1 = {l1_m:g} m, l2 = {l2_m:g} m outside the tape's limits")
+        n = self.segments
+        qpos = self.data.qpos
+        qpos[self._prox_slide_q] = self._ratios * (l1_m - self.l1_ref_m) / (2 * n)
+        qpos[self._dist_slide_q] = self._ratios * (l2_m - self.l2_ref_m) / (2 * n)
+        qpos[self._hinge_q] = 0.0
+        qpos[self._pinch_q] = theta_rad
+        self.data.qvel[:] = 0.0
+        self.data.act[:] = 0.0
+        self.command_lengths(l1_m, l2_m)
+        left, right = cable_lengths_exact(l1_m, l2_m, theta_rad, g.cable_offset_m)
+        self.command_cables(float(left), float(right))
+        self.sync_tape_properties()
+        mujoco.mj_forward(self.model, self.data)
+
+    def settle(
+        self,
+        l1_m: float,
+        l2_m: float,
+        theta_rad: float,
+        *,
+        duration_s: float = 3.0,
+        loop_rate_rad_s: float = 4.0,
+        slack_m: float = 0.01,
+        tip_mass_kg: float | None = None,
+        start: bool = True,
+    ) -> SettleResult:
+        """Hold a configuration and let it settle: q1, q2 servoed, theta held by an integral loop on the cable.
+
+        The pulling cable (the one :func:`~aerial_tapearm.arm.tape.bend_statics` says must pull) starts
+        at its routing length minus its servo stretch at the static tension; its commanded length then
+        integrates the measured pinch-angle error, so the bend converges to theta despite the cable
+        stretch and the joint's compliance. The other cable is commanded ``slack_m`` longer than its
+        routing, so it stays slack.
+
+        Args:
+            l1_m, l2_m, theta_rad: The configuration.
+            duration_s: Simulated time to run, s.
+            loop_rate_rad_s: Bandwidth of the integral loop, rad/s (gain = rate * d, m per rad s).
+            slack_m: How much longer than its routing the slack cable is commanded, m.
+            tip_mass_kg: Tip mass for the feed-forward tension (default: the tip mount).
+            start: Start from :meth:`set_configuration` (True) or from the current state.
+
+        Returns:
+            The final pinch-angle error and the pulling cable's tension.
+        """
+        if start:
+            self.set_configuration(l1_m, l2_m, theta_rad)
+        else:
+            self.command_lengths(l1_m, l2_m)
+        d = self.spec.geometry.cable_offset_m
+        stat = bend_statics(self.spec, l2_m, theta_rad, tip_mass_kg, self.gravity_arm_plane_m_s2)
+        side = stat.side
+        left, right = (float(c) for c in cable_lengths_exact(l1_m, l2_m, theta_rad, d))
+        stretch = stat.tension_n / self.spec.model.cable_servo_kp_n_m
+        pull = (right if side > 0 else left) - stretch
+        slack = (left if side > 0 else right) + slack_m
+        gain = loop_rate_rad_s * d
+        act_pull = self._act["cable_right" if side > 0 else "cable_left"]
+        act_slack = self._act["cable_left" if side > 0 else "cable_right"]
+        lo, hi = self.model.actuator_ctrlrange[act_pull]
+        steps = max(1, int(round(duration_s / self.dt_s)))
+        for _ in range(steps):
+            pull = float(np.clip(pull - side * gain * (theta_rad - self.theta_rad) * self.dt_s, lo, hi))
+            self.data.ctrl[act_pull] = pull
+            self.data.ctrl[act_slack] = slack
+            mujoco.mj_step(self.model, self.data)
+        self.check()
+        mujoco.mj_forward(self.model, self.data)
+        tension = self.cable_tensions_n[1 if side > 0 else 0]
+        return SettleResult(theta_rad - self.theta_rad, side, tension, float(np.abs(self.data.qvel).max()))
+
+
+def warning_counts(data: mujoco.MjData) -> dict[str, int]:
+    """MuJoCo's warning counters by name (non-zero ones only)."""
+    return {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(data.warning) if w.number}
+
+
+__all__ = ["ArmPhysics", "SettleResult", "SimulationError", "warning_counts"]
