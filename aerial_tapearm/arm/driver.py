@@ -79,6 +79,9 @@ class DriverConfig:
         gravity_arm_m_s2: Gravity in the arm plane (x, y), m/s^2; (0, 9.81) is the arm hanging down.
         goal_tolerance_m: Distance in actuator space at which a motion counts as arrived, m (rad for theta).
         family_samples: Configurations tried along a target's family by the redundancy rule.
+        tool_length_m: Task-space targets are for the tool point this far beyond the tip mount along
+            the distal axis (a gripper's grasp point), m. The tool extends link 2 rigidly, so the
+            kinematics stay those of the paper with l2 + tool_length_m.
     """
 
     command_timeout_s: float | None = 0.5
@@ -93,6 +96,7 @@ class DriverConfig:
     gravity_arm_m_s2: tuple[float, float] = (0.0, GRAVITY_M_S2)
     goal_tolerance_m: float = 1e-4
     family_samples: int = 64
+    tool_length_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -141,6 +145,7 @@ class _Motion:
 
     goal: np.ndarray
     speed: float = 0.0  # along the path, in normalised units per s
+    speed_cap: float = math.inf  # cruise speed cap that stretches the motion to a wanted duration
 
 
 class ArmDriver:
@@ -200,8 +205,12 @@ class ArmDriver:
         self._mode = Mode.IDLE
 
     # ----------------------------------------------------------------- commands
-    def command_joint(self, l1_m: float, l2_m: float, theta_rad: float) -> None:
+    def command_joint(self, l1_m: float, l2_m: float, theta_rad: float, duration_s: float | None = None) -> None:
         """Move to a configuration. Re-sending the current goal only refreshes the watchdog.
+
+        Args:
+            l1_m, l2_m, theta_rad: The goal.
+            duration_s: Take at least this long (slower than the limits allow), s; None: as fast as allowed.
 
         Raises:
             CommandRefused: Outside a limit or a load the tape cannot hold.
@@ -212,7 +221,7 @@ class ArmDriver:
         if self._mode is Mode.MOVE and self._motion is not None and np.allclose(goal, self._motion.goal, atol=1e-12) and not self._queue:
             return
         self._queue = []
-        self._start_motion(goal)
+        self._start_motion(goal, duration_s)
 
     def plan_task(self, x_m: float, y_m: float, l1_m: float | None = None, theta_rad: float | None = None) -> tuple[float, float, float]:
         """The configuration the driver would use for a tip target (see the module's redundancy rule).
@@ -228,7 +237,8 @@ class ArmDriver:
         Raises:
             CommandRefused: Unreachable, or no configuration holds the load.
         """
-        lim = replace(self.limits, theta_max_rad=self._theta_cmd_max)
+        tool = self.config.tool_length_m
+        lim = replace(self.limits, theta_max_rad=self._theta_cmd_max, l2_min_m=self.limits.l2_min_m + tool, length_max_m=self.limits.length_max_m + tool)
         try:
             if l1_m is not None and theta_rad is not None:
                 raise CommandRefused("give l1 or theta for a task-space target, not both")
@@ -237,10 +247,11 @@ class ArmDriver:
             elif theta_rad is not None:
                 c = ik.solve_given_theta(x_m, y_m, theta_rad, lim)
             else:
-                return self._choose_from_family(x_m, y_m, lim)
+                l1c, l2c, thc = self._choose_from_family(x_m, y_m, lim)
+                return l1c, l2c, thc
         except UnreachableError as exc:
             raise CommandRefused(str(exc)) from None
-        out = (float(c.l1_m), float(c.l2_m), float(c.theta_rad))
+        out = (float(c.l1_m), float(c.l2_m) - tool, float(c.theta_rad))
         self._check_config(*out)
         return out
 
@@ -365,15 +376,28 @@ class ArmDriver:
             self._rate_cmd[:] = 0.0
             self._mode = Mode.RATE  # decelerate, then hold
 
-    def _start_motion(self, goal: np.ndarray) -> None:
+    def _start_motion(self, goal: np.ndarray, duration_s: float | None = None) -> None:
         direction = goal - self._ref
         dist = float(np.linalg.norm(direction / self._vmax))
         speed = 0.0
-        if dist > 0 and np.any(self._ref_vel != 0.0):
+        cap = math.inf
+        if dist > 0:
             u = direction / self._vmax / dist
-            speed = max(0.0, float(np.dot(self._ref_vel / self._vmax, u)))
-        self._motion = _Motion(goal=goal, speed=speed)
+            if np.any(self._ref_vel != 0.0):
+                speed = max(0.0, float(np.dot(self._ref_vel / self._vmax, u)))
+            if duration_s is not None and duration_s > 0:
+                # trapezoid time dist / v + v / a = T  ->  the cruise speed that takes T
+                a = self._path_accel(u)
+                disc = (a * duration_s) ** 2 - 4.0 * a * dist
+                if disc >= 0:
+                    cap = (a * duration_s - math.sqrt(disc)) / 2.0
+        self._motion = _Motion(goal=goal, speed=speed, speed_cap=cap)
         self._mode = Mode.MOVE
+
+    def _path_accel(self, u: np.ndarray) -> float:
+        au = np.abs(u)
+        moving = au > 0
+        return float(np.min(self._amax[moving] / (au[moving] * self._vmax[moving])))
 
     def _advance_reference(self, dt: float) -> None:
         if dt <= 0.0:
@@ -395,9 +419,8 @@ class ArmDriver:
             dist = float(np.linalg.norm(delta))
             u = delta / dist
             au = np.abs(u)
-            v_path = 1.0 / float(au.max())
-            moving_axes = au > 0
-            a_path = float(np.min(self._amax[moving_axes] / (au[moving_axes] * self._vmax[moving_axes])))
+            v_path = min(1.0 / float(au.max()), m.speed_cap)
+            a_path = self._path_accel(u)
             v = min(m.speed + a_path * dt, v_path, math.sqrt(2.0 * a_path * dist))
             step = min(v * dt, dist)
             self._ref = self._ref + u * step * self._vmax
@@ -476,7 +499,7 @@ class ArmDriver:
             raise CommandRefused(str(exc)) from None
         reasons: list[str] = []
         for c in family:
-            cfg = (float(c.l1_m), float(c.l2_m), float(c.theta_rad))
+            cfg = (float(c.l1_m), float(c.l2_m) - self.config.tool_length_m, float(c.theta_rad))
             try:
                 self._check_config(*cfg)
                 return cfg
