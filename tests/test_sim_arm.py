@@ -169,8 +169,9 @@ def test_runtime_length_change(phys: ArmPhysics) -> None:
     assert np.all(np.isfinite(phys.data.qpos))
 
 
-def test_warnings_raise() -> None:
+def test_warnings_raise(tmp_path, monkeypatch) -> None:
     """A model without the stabilising armature blows up at stowed lengths, and the wrapper says so."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends its warning to MUJOCO_LOG.TXT in the working directory
     p = ArmPhysics.from_vehicle("test_stand")
     p.set_configuration(0.076, 0.04, 0.2)
     for name in ("prox_1_bend", "prox_2_bend", "prox_3_bend", "prox_4_bend", "dist_1_bend", "dist_2_bend", "dist_3_bend", "dist_4_bend"):

@@ -69,7 +69,7 @@ def test_loader_reads_the_test_stand() -> None:
     assert spec.kind == "test_stand" and spec.arm.name == "pinched_tape_arm"
     assert spec.provenance["mount.arm_pitch_deg"].source == "paper"
     assert spec.mount.arm_pitch_rad == 0.0
-    assert set(KINDS) >= {"test_stand"}
+    assert {"test_stand", "quadrotor"} <= set(KINDS)
 
 
 @pytest.mark.parametrize(

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
+from typing import Any
 
 from aerial_tapearm.arm.spec import ArmSpec
 from aerial_tapearm.errors import SpecError
-from aerial_tapearm.sim.arm_mjcf import arm_mjcf
+from aerial_tapearm.sim.arm_mjcf import ArmMjcf, arm_mjcf
 from aerial_tapearm.vehicle.spec import TestStand, VehicleSpec, load_vehicle_spec
 
 GROUND_RGBA = "0.35 0.4 0.45 1"
@@ -44,14 +46,21 @@ def _test_stand(world: ET.Element, vehicle: VehicleSpec, stand: TestStand) -> ET
     return body
 
 
-_BODY_BUILDERS = {
+# kind -> builder ``(worldbody, vehicle, vehicle.body) -> parent body element of the arm base``.
+SCENE_BUILDERS: dict[str, Callable[[ET.Element, VehicleSpec, Any], ET.Element]] = {
     "test_stand": _test_stand,
 }
 
 
+def register_scene_builder(kind: str, builder: Callable[[ET.Element, VehicleSpec, Any], ET.Element]) -> None:
+    """Register the scene builder of a vehicle kind: it adds the vehicle's bodies to the worldbody and
+    returns the body the arm base is fixed to (the arm's ``mount`` site sits at that body's origin)."""
+    SCENE_BUILDERS[kind] = builder
+
+
 def build_scene_element(
     vehicle: VehicleSpec | str, *, arm: ArmSpec | None = None, l1_ref_m: float | None = None, l2_ref_m: float | None = None
-) -> tuple[ET.Element, "object"]:
+) -> tuple[ET.Element, ArmMjcf]:
     """Like :func:`build_scene`, but returns the ``<mujoco>`` element and the arm's MJCF parts."""
     spec = load_vehicle_spec(vehicle) if isinstance(vehicle, str) else vehicle
     arm_spec = spec.arm if arm is None else arm
@@ -69,7 +78,7 @@ def build_scene_element(
     world = ET.SubElement(root, "worldbody")
     ET.SubElement(world, "light", {"name": "sun", "pos": _v(0, 0, spec.mount.height_m + 3.0), "dir": "0 0 -1", "directional": "true"})
     ET.SubElement(world, "geom", {"name": "ground", "type": "plane", "size": "0 0 0.05", "material": "groundplane", "group": "0"})
-    builder = _BODY_BUILDERS.get(spec.kind)
+    builder = SCENE_BUILDERS.get(spec.kind)
     if builder is None:
         raise SpecError(spec.source_path or spec.name, "kind", f"no scene builder for kind {spec.kind!r}")
     parent = builder(world, spec, spec.body)

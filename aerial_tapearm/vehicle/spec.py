@@ -9,7 +9,9 @@ any model name). Quantities carry provenance, ``{value, source, note}``, as in a
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -61,10 +63,27 @@ class TestStand:
     post_offset_m: float = qfield(0.0, 10.0)
 
 
-# kind -> (name of its section, section class). A new vehicle kind registers here.
-KINDS: dict[str, tuple[str, type]] = {
-    "test_stand": ("stand", TestStand),
+# kind -> loader of a whole parsed document, ``(doc, path) -> VehicleSpec``: a callable, or a
+# ``"module:function"`` string imported on first use (so a kind's module may import this one).
+# A new vehicle kind registers here or through :func:`register_kind`.
+KINDS: dict[str, Callable[[dict[str, Any], str | Path], "VehicleSpec"] | str] = {
+    "test_stand": "aerial_tapearm.vehicle.spec:stand_vehicle_spec",
+    "quadrotor": "aerial_tapearm.vehicle.quadrotor:quadrotor_vehicle_spec",
 }
+
+
+def register_kind(kind: str, loader: Callable[[dict[str, Any], str | Path], "VehicleSpec"] | str) -> None:
+    """Register (or replace) the loader of a vehicle kind: ``loader(doc, path) -> VehicleSpec``."""
+    KINDS[kind] = loader
+
+
+def _kind_loader(kind: str) -> Callable[[dict[str, Any], str | Path], "VehicleSpec"]:
+    entry = KINDS[kind]
+    if isinstance(entry, str):
+        module, _, func = entry.partition(":")
+        entry = getattr(importlib.import_module(module), func)
+        KINDS[kind] = entry
+    return entry
 
 
 @dataclass(frozen=True)
@@ -137,7 +156,18 @@ def vehicle_spec_from_dict(doc: dict[str, Any], path: str | Path = "<vehicle spe
     kind = doc.get("kind")
     if kind not in KINDS:
         raise SpecError(path, "kind", f"must be one of {', '.join(sorted(KINDS))}, got {kind!r}")
-    body_section, body_cls = KINDS[kind]
+    return _kind_loader(kind)(doc, path)
+
+
+def stand_vehicle_spec(doc: dict[str, Any], path: str | Path = "<vehicle spec>") -> VehicleSpec:
+    """The loader of kind ``test_stand``: sections ``[physics]``, ``[mount]`` and ``[stand]``.
+
+    Args:
+        doc: The parsed TOML (schema already checked).
+        path: Where it came from, for error messages.
+    """
+    kind = "test_stand"
+    body_section, body_cls = "stand", TestStand
     known = {"schema", "name", "description", "kind", "arm", "physics", "mount", body_section}
     for key in doc:
         if key not in known:
