@@ -373,11 +373,10 @@ class ArmMjcf:
             parent: The body the arm base is fixed to.
         """
         parent.append(self.body)
-        for part in (self.default, ):
-            sec = root.find("default")
-            if sec is None:
-                sec = ET.SubElement(root, "default")
-            sec.append(part)
+        defaults = root.find("default")
+        if defaults is None:
+            defaults = ET.SubElement(root, "default")
+        defaults.append(self.default)
         for part in (self.custom, self.equality, self.tendon, self.actuator, self.sensor):
             sec = root.find(part.tag)
             if sec is None:
