@@ -233,6 +233,45 @@ def cmd_explore(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    """Run one scenario (or all of them) and report the verdict; exit 0 passed, 1 failed, 2 bad input."""
+    from aerial_tapearm.scenario.runner import run_scenario
+    from aerial_tapearm.scenario.spec import load_scenario, scenario_files
+
+    if args.all == (args.scenario is not None):
+        raise UserError("give one SCENARIO file, or --all")
+    paths = scenario_files() if args.all else [Path(args.scenario)]
+    specs = [load_scenario(p) for p in paths]  # every file checked before anything runs
+    out_root = Path(args.out)
+    rows = []
+    worst = EXIT_OK
+    for spec in specs:
+        out = out_root / spec.name if args.all else out_root
+        result = run_scenario(spec, out, seed=args.seed, feedforward=False if args.no_feedforward else None, video=args.video, progress=sys.stderr)
+        s = result.summary
+        rows.append({"scenario": s["scenario"], "passed": s["passed"], "sim_time_s": s["sim_time_s"], "real_time_factor": s["real_time_factor"], "summary_path": str(out / "summary.json")})
+        if not args.json:
+            _print_run(s)
+        worst = max(worst, result.exit_code)
+    if args.json:
+        print(json.dumps(rows if args.all else rows[0], indent=2))
+    elif args.all:
+        print()
+        _print_table(rows)
+    return worst
+
+
+def _print_run(s: dict[str, Any]) -> None:
+    verdict = "PASSED" if s["passed"] else "FAILED"
+    print(f"{s['scenario']}: {verdict}  ({s['sim_time_s']:.1f} s simulated, x{s['real_time_factor']:.1f} real time)")
+    if s["failure"]:
+        print(f"  {s['failure']}")
+    for c in s["checks"]:
+        mark = "ok  " if c["passed"] else "FAIL"
+        measured = "n/a" if c["measured"] is None else f"{c['measured']:.4g}"
+        print(f"  {mark} {c['name']:<28} {measured:>10} {c['unit']:<6} (limit {c['limit']:g})")
+
+
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--arm", default="pinched_tape_arm", help="arm spec: a folder name in vehicles/ or a path to arm.toml (default: %(default)s)")
     p.add_argument("--json", action="store_true", help="print JSON (units in every key) instead of a table")
@@ -247,6 +286,16 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
     p.add_argument("--out", default="out/explore", help="output folder (default: %(default)s)")
     p.set_defaults(func=cmd_explore)
+
+    p = sub.add_parser("run", help="run a scenario in the co-simulation: verdict, summary.json, log.mcap, plots (and video)")
+    p.add_argument("scenario", nargs="?", default=None, help="scenario file (a path, or a name in scenarios/)")
+    p.add_argument("--all", action="store_true", help="run every scenario in scenarios/, each into OUT/<name>/")
+    p.add_argument("--out", default="out/run", help="output folder (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    p.add_argument("--video", action="store_true", help="render video.mp4 offscreen (MUJOCO_GL=egl)")
+    p.add_argument("--no-feedforward", action="store_true", help="turn off the mount-wrench feedforward to the attitude controller")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("fk", help="forward kinematics of a configuration")
     _add_common(p)

@@ -182,6 +182,7 @@ class ArmDriver:
         self._faults: set[str] = set()
         self._last_meas: ArmMeasurement | None = None
         self._last_state: ArmState | None = None
+        self._plan_carrying: bool | None = None
 
     # ----------------------------------------------------------------- lifecycle
     def activate(self) -> ArmState:
@@ -223,13 +224,15 @@ class ArmDriver:
         self._queue = []
         self._start_motion(goal, duration_s)
 
-    def plan_task(self, x_m: float, y_m: float, l1_m: float | None = None, theta_rad: float | None = None) -> tuple[float, float, float]:
+    def plan_task(self, x_m: float, y_m: float, l1_m: float | None = None, theta_rad: float | None = None, carrying: bool | None = None) -> tuple[float, float, float]:
         """The configuration the driver would use for a tip target (see the module's redundancy rule).
 
         Args:
-            x_m, y_m: Tip target in the arm plane, m.
+            x_m, y_m: Tool-point target in the arm plane, m.
             l1_m: Use this proximal length (then theta follows).
             theta_rad: Use this bend angle (then l1 follows).
+            carrying: Plan for the payload in the gripper (True), without it (False), or as the gripper
+                is now (None). Plan a reach for an object as carrying, so the arm can hold it once grasped.
 
         Returns:
             (l1_m, l2_m, theta_rad).
@@ -237,23 +240,27 @@ class ArmDriver:
         Raises:
             CommandRefused: Unreachable, or no configuration holds the load.
         """
-        tool = self.config.tool_length_m
-        lim = replace(self.limits, theta_max_rad=self._theta_cmd_max, l2_min_m=self.limits.l2_min_m + tool, length_max_m=self.limits.length_max_m + tool)
+        self._plan_carrying = carrying
         try:
-            if l1_m is not None and theta_rad is not None:
-                raise CommandRefused("give l1 or theta for a task-space target, not both")
-            if l1_m is not None:
-                c = ik.solve_given_l1(x_m, y_m, l1_m, lim)
-            elif theta_rad is not None:
-                c = ik.solve_given_theta(x_m, y_m, theta_rad, lim)
-            else:
-                l1c, l2c, thc = self._choose_from_family(x_m, y_m, lim)
-                return l1c, l2c, thc
-        except UnreachableError as exc:
-            raise CommandRefused(str(exc)) from None
-        out = (float(c.l1_m), float(c.l2_m) - tool, float(c.theta_rad))
-        self._check_config(*out)
-        return out
+            tool = self.config.tool_length_m
+            lim = replace(self.limits, theta_max_rad=self._theta_cmd_max, l2_min_m=self.limits.l2_min_m + tool, length_max_m=self.limits.length_max_m + tool)
+            try:
+                if l1_m is not None and theta_rad is not None:
+                    raise CommandRefused("give l1 or theta for a task-space target, not both")
+                if l1_m is not None:
+                    c = ik.solve_given_l1(x_m, y_m, l1_m, lim)
+                elif theta_rad is not None:
+                    c = ik.solve_given_theta(x_m, y_m, theta_rad, lim)
+                else:
+                    l1c, l2c, thc = self._choose_from_family(x_m, y_m, lim)
+                    return l1c, l2c, thc
+            except UnreachableError as exc:
+                raise CommandRefused(str(exc)) from None
+            out = (float(c.l1_m), float(c.l2_m) - tool, float(c.theta_rad))
+            self._check_config(*out)
+            return out
+        finally:
+            self._plan_carrying = None
 
     def command_task(self, x_m: float, y_m: float, l1_m: float | None = None, theta_rad: float | None = None) -> tuple[float, float, float]:
         """Move the tip to (x, y) in the arm plane; returns the chosen configuration (see :meth:`plan_task`)."""
@@ -427,8 +434,12 @@ class ArmDriver:
             self._ref_vel = u * v * self._vmax
             m.speed = v
         elif self._mode is Mode.RATE:
-            dv = np.clip(self._rate_cmd - self._ref_vel, -self._amax * dt, self._amax * dt)
-            self._ref_vel = self._ref_vel + dv
+            # change all rates together (one scale for every axis), so the mix of rates the command asks
+            # for, e.g. q1 dot = -q2 dot for a stationary bend point, holds while accelerating too
+            dv = self._rate_cmd - self._ref_vel
+            moving = np.abs(dv) > 0
+            scale = min(1.0, float(np.min(self._amax[moving] * dt / np.abs(dv[moving])))) if moving.any() else 1.0
+            self._ref_vel = self._ref_vel + scale * dv
             new = self._ref + self._ref_vel * dt
             new, hit = self._clamp_q(new)
             self._ref_vel[hit] = 0.0
@@ -464,7 +475,8 @@ class ArmDriver:
         return float(l1), float(l2), float(q[2])
 
     def _statics(self, l2_m: float, theta_rad: float) -> BendStatics:
-        payload = self.config.payload_kg if self._gripper_closed else 0.0
+        carrying = self._gripper_closed if self._plan_carrying is None else self._plan_carrying
+        payload = self.config.payload_kg if carrying else 0.0
         return bend_statics(self.spec, l2_m, theta_rad, tip_mass_kg=self.spec.mass.tip_mount_kg + payload, gravity_arm_m_s2=self.config.gravity_arm_m_s2)
 
     def _check_config(self, l1_m: float, l2_m: float, theta_rad: float) -> None:

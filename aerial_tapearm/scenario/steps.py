@@ -259,6 +259,7 @@ class Reach(Step):
         "theta_deg": Param("float", -90.0, 90.0, optional=True, doc="use this bend angle, deg"),
         "track": Param("bool", default=False, doc="re-solve every tick (follow the target, keep the tip on it)"),
         "tolerance_m": Param("float", 0.0001, 1.0, default=0.01, doc="done when the measured tool point is this close, m"),
+        "plan_for_payload": Param("bool", default=False, doc="choose a configuration that can hold the payload once grasped"),
     }
 
     @classmethod
@@ -277,7 +278,8 @@ class Reach(Step):
     def _solve(self, ctx: Context, l1_m: float | None) -> tuple[float, float, float]:
         x, y = self._target(ctx)
         th = None if self.p["theta_deg"] is None else math.radians(self.p["theta_deg"])
-        return ctx.driver.plan_task(x, y, l1_m=l1_m, theta_rad=th)
+        carrying = True if self.p["plan_for_payload"] else None
+        return ctx.driver.plan_task(x, y, l1_m=l1_m, theta_rad=th, carrying=carrying)
 
     def start(self, ctx: Context) -> Outcome:
         super().start(ctx)
@@ -369,23 +371,34 @@ class Release(Step):
 
 
 class Retract(Step):
-    """Retract the tape at a rate holding the bend angle, until l1 reaches a length (default l1_min)."""
+    """Retract the tape at a rate, holding either the bend angle or the bend point.
+
+    ``hold = "theta"`` (the paper's Fig. 6a): the node keeps its place on the tape, l1 shrinks until
+    ``until_l1_m`` (default l1_min), theta held. ``hold = "bend_point"`` (the paper's Fig. 7a): the node
+    travels as fast as the tape retracts, so l1 stays and l2 shrinks until ``until_l2_m`` (default l2_min).
+    """
 
     action = "retract"
     moves_arm = True
     default_timeout_s = 60.0
     params = {
         "rate_m_s": Param("float", 0.001, 10.0, doc="tape retraction rate, m/s"),
-        "until_l1_m": Param("float", 0.0, 100.0, optional=True, doc="stop at this l1, m (default: l1_min)"),
+        "hold": Param("str", default="theta", choices=("theta", "bend_point"), doc="what stays: the bend angle or the bend point"),
+        "until_l1_m": Param("float", 0.0, 100.0, optional=True, doc="with hold = theta: stop at this l1, m (default l1_min)"),
+        "until_l2_m": Param("float", 0.0, 100.0, optional=True, doc="with hold = bend_point: stop at this l2, m (default l2_min)"),
     }
 
     def start(self, ctx: Context) -> Outcome:
         super().start(ctx)
         ctx.mark_arm_motion()
-        spec = ctx.driver.spec
-        self._until = spec.geometry.l1_min_m if self.p["until_l1_m"] is None else max(self.p["until_l1_m"], spec.geometry.l1_min_m)
+        g = ctx.driver.spec.geometry
         try:
-            ctx.driver.constant_theta_extension(-self.p["rate_m_s"])
+            if self.p["hold"] == "theta":
+                self._until = g.l1_min_m if self.p["until_l1_m"] is None else max(self.p["until_l1_m"], g.l1_min_m)
+                ctx.driver.constant_theta_extension(-self.p["rate_m_s"])
+            else:
+                self._until = g.l2_min_m if self.p["until_l2_m"] is None else max(self.p["until_l2_m"], g.l2_min_m)
+                ctx.driver.stationary_bend(-self.p["rate_m_s"])
         except CommandRefused as exc:
             return _refused(exc)
         return RUNNING
@@ -393,7 +406,9 @@ class Retract(Step):
     def update(self, ctx: Context) -> Outcome:
         ctx.driver.keepalive()
         ctx.mark_arm_motion()
-        if ctx.arm_state.reference_l1_m <= self._until + 1e-4:
+        s = ctx.arm_state
+        length = s.reference_l1_m if self.p["hold"] == "theta" else s.reference_l2_m
+        if length <= self._until + 1e-4:
             ctx.driver.hold()
             return DONE
         return RUNNING

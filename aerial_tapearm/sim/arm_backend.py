@@ -116,7 +116,7 @@ class MujocoArmBackend(ArmBackend):
         phys = self.physics
         if not self._active or phys is None:
             raise TapeArmError("mujoco arm backend: write() while not active")
-        phys.command_inputs(command.q1_m, command.q2_m)
+        phys.command_inputs(command.q1_m, command.q2_m, command.q1_rate_m_s, command.q2_rate_m_s)
         phys.command_cables(command.cable_left_m, command.cable_right_m)
         self._gripper_cmd = command.gripper_closed
         if self.gripper is not None:

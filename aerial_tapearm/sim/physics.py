@@ -265,10 +265,18 @@ class ArmPhysics:
     # ----------------------------------------------------------------------------------------------
     # Commands
 
-    def command_inputs(self, q1_m: float, q2_m: float) -> None:
-        """Command the tape growth q1 and the node travel q2, m (the paper's inputs)."""
-        self.data.ctrl[self._act["tape_extension"]] = q1_m
-        self.data.ctrl[self._act["node_travel"]] = q2_m
+    def command_inputs(self, q1_m: float, q2_m: float, q1_rate_m_s: float = 0.0, q2_rate_m_s: float = 0.0) -> None:
+        """Command the tape growth q1 and the node travel q2, m (the paper's inputs), with velocity feedforward.
+
+        The drives are position servos with damping, force = kp (ctrl - q) - kv q_dot, which trail a
+        moving reference by kv/kp times its rate; the rate feedforward (m/s) leads the setpoint by that
+        much, as a servo with velocity feedforward would, so both drives track without lag.
+        """
+        m = self.model
+        for name, q, rate in (("tape_extension", q1_m, q1_rate_m_s), ("node_travel", q2_m, q2_rate_m_s)):
+            a = self._act[name]
+            kp, kv = -float(m.actuator_biasprm[a, 1]), -float(m.actuator_biasprm[a, 2])
+            self.data.ctrl[a] = q + (kv / kp) * rate if kp > 0 else q
 
     def command_lengths(self, l1_m: float, l2_m: float) -> None:
         """Command section lengths through q1, q2 (l1 = q1 + q2 + l1(0), l2 = -q2 + l2(0)), m."""

@@ -1,0 +1,135 @@
+"""Every scenario file is a test; the runner's outputs, determinism and bad-input handling."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from aerial_tapearm.cli import main
+from aerial_tapearm.errors import SpecError
+from aerial_tapearm.scenario.runner import run_scenario
+from aerial_tapearm.scenario.spec import load_scenario, scenario_files
+
+SUMMARY_KEYS = {"schema", "scenario", "passed", "checks", "metrics", "sim_time_s", "wall_time_s", "real_time_factor", "steps", "failure"}
+
+
+@pytest.mark.parametrize("path", scenario_files(), ids=lambda p: p.stem)
+def test_scenario_passes(path: Path, tmp_path: Path) -> None:
+    """One case per file in scenarios/: the scenario must pass its own checks (the thresholds live in the file)."""
+    result = run_scenario(path, tmp_path)
+    s = result.summary
+    failed = [c for c in s["checks"] if not c["passed"]]
+    assert s["passed"], f"{s['failure']} {failed}"
+    assert SUMMARY_KEYS <= set(s)
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk["passed"] is True and on_disk["scenario"] == s["scenario"]
+    for c in on_disk["checks"]:
+        assert {"name", "passed", "measured", "limit", "unit"} <= set(c)
+    assert (tmp_path / "log.mcap").stat().st_size > 0
+    assert (tmp_path / "arm.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_scenario_files_exist_for_every_demonstration() -> None:
+    names = {p.stem for p in scenario_files()}
+    assert {"paper_reach_targets", "paper_same_target", "paper_constant_theta", "paper_stationary_bend"} <= names
+
+
+SHORT = """
+schema = "tapearm.scenario/1"
+name = "short"
+vehicle = "test_stand"
+seed = 3
+
+[[steps]]
+action = "reach"
+x_m = 0.1
+y_m = 0.5
+timeout_s = 20
+
+[[checks]]
+kind = "tip_error_m"
+x_m = 0.1
+y_m = 0.5
+limit = 0.005
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def test_same_seed_same_summary(tmp_path: Path) -> None:
+    """Determinism: two runs of one scenario and seed agree in everything but the wall-clock fields."""
+    p = _write(tmp_path, SHORT)
+    a = run_scenario(p, tmp_path / "a").summary
+    b = run_scenario(p, tmp_path / "b").summary
+    for s in (a, b):
+        for k in ("wall_time_s", "real_time_factor", "artifacts"):
+            s.pop(k)
+    assert a == b
+
+
+def test_log_mcap_reads_back(tmp_path: Path) -> None:
+    from aerial_tapearm.log.mcap_log import read_messages
+
+    p = _write(tmp_path, SHORT)
+    run_scenario(p, tmp_path)
+    msgs = read_messages(tmp_path / "log.mcap")
+    assert {"/arm/state", "/arm/mount_wrench", "/scenario/step"} <= set(msgs)
+    assert msgs["/arm/state"][-1]["l1_m"] > 0
+    events = [m["event"] for m in msgs["/scenario/step"]]
+    assert events == ["start", "done"]
+
+
+def test_impossible_command_fails_with_reason_not_crash(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    p = _write(tmp_path, SHORT.replace("x_m = 0.1\ny_m = 0.5\ntimeout_s", "x_m = 0.9\ny_m = 0.3\ntimeout_s"))
+    assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 1
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert not s["passed"]
+    assert "refused" in s["failure"] and "hinge_angle" in s["failure"]
+
+
+def test_failed_check_exits_1(tmp_path: Path) -> None:
+    p = _write(tmp_path, SHORT.replace("limit = 0.005", "limit = 0.0"))
+    assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 1
+
+
+def test_step_timeout_is_reported(tmp_path: Path) -> None:
+    p = _write(tmp_path, SHORT.replace("timeout_s = 20", "timeout_s = 0.5"))
+    s = run_scenario(p, None).summary
+    assert not s["passed"] and "timed out after 0.5 s" in s["failure"]
+
+
+@pytest.mark.parametrize(
+    "old,new,key,fragment",
+    [
+        ('action = "reach"', 'action = "teleport"', "steps[0].action", "must be one of"),
+        ("x_m = 0.1\ny_m = 0.5\ntimeout_s = 20", "x_m = 0.1\ntimeout_s = 20", "steps[0]", "reach needs x_m and y_m"),
+        ("timeout_s = 20", "timeout_s = -1", "steps[0].timeout_s", "(0, 3600]"),
+        ("timeout_s = 20", 'timeout_s = 20\ntrack = "yes"', "steps[0].track", "true or false"),
+        ('kind = "tip_error_m"', 'kind = "vibes"', "checks[0].kind", "must be one of"),
+        ("limit = 0.005", 'limit = "small"', "checks[0].limit", "finite number"),
+        ('schema = "tapearm.scenario/1"', 'schema = "v0"', "schema", "tapearm.scenario/1"),
+        ("seed = 3", "seed = -3", "seed", ">= 0"),
+    ],
+)
+def test_bad_scenario_files_name_file_and_key(tmp_path: Path, old: str, new: str, key: str, fragment: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert old in SHORT
+    p = _write(tmp_path, SHORT.replace(old, new, 1))
+    with pytest.raises(SpecError) as info:
+        load_scenario(p)
+    assert str(p) in str(info.value) and key in str(info.value) and fragment in str(info.value)
+    assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and key in err
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_flight_step_on_test_stand_is_a_user_error(tmp_path: Path) -> None:
+    p = _write(tmp_path, SHORT.replace('action = "reach"\nx_m = 0.1\ny_m = 0.5', 'action = "take_off"\naltitude_m = 2.0'))
+    with pytest.raises(SpecError, match="needs a flying vehicle"):
+        run_scenario(p, None)
