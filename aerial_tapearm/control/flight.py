@@ -48,8 +48,8 @@ E_Z = np.array([0.0, 0.0, 1.0])
 
 
 def _vec3(x: ArrayLike) -> NDArray[np.float64]:
-    v = np.asarray(x, dtype=float).reshape(3)
-    return v
+    """A float copy of a 3-vector (never a view: MuJoCo's sensor arrays change under it)."""
+    return np.array(x, dtype=float).reshape(3)
 
 
 @dataclass(frozen=True)

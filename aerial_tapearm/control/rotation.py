@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 def quat_normalize(q: ArrayLike) -> NDArray[np.float64]:
     """Unit quaternion (w, x, y, z), shape (4,)."""
-    q = np.asarray(q, dtype=float)
+    q = np.array(q, dtype=float)
     return q / np.linalg.norm(q)
 
 

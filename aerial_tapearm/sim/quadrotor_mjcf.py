@@ -233,3 +233,21 @@ def quadrotor_test_scene(
         root.find("sensor").extend(list(sensors))  # type: ignore[union-attr]
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
+
+
+def quadrotor_scene_builder(root: ET.Element, world: ET.Element, vehicle: object, body: QuadrotorSpec) -> ET.Element:
+    """Scene-builder entry for kind ``quadrotor``: the vehicle standing on its skids at the origin.
+
+    Like the builders of :mod:`aerial_tapearm.sim.scene` but it also needs the ``<mujoco>`` root, for
+    the rotor actuators and the IMU sensors.
+
+    Args:
+        root: The scene's ``<mujoco>`` element.
+        world: Its ``<worldbody>``.
+        vehicle: The :class:`~aerial_tapearm.vehicle.spec.VehicleSpec` (unused; for the common signature).
+        body: Its :class:`QuadrotorSpec` (``vehicle.body``).
+
+    Returns:
+        The body the arm base is fixed to (``arm_mount_link``; the arm's ``mount`` site at its origin).
+    """
+    return quadrotor_mjcf(body).attach(root, world)
