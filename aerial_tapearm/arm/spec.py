@@ -1,4 +1,4 @@
-"""The arm spec: geometry, tape, masses, limits and model options, each value with unit and provenance."""
+"""The arm spec: geometry, tape, masses, limits, model options and the gripper, each value with unit and provenance."""
 
 from __future__ import annotations
 
@@ -97,13 +97,38 @@ class ArmModelOptions:
     housing_half_size_m: float = field(default=0.05, metadata=quantity(0.001, 1.0))
 
 
+@dataclass(frozen=True)
+class GripperSpec:
+    """The two-finger parallel gripper at the tip mount (aerial_tapearm/sim/gripper.py).
+
+    Optional in arm.toml: the defaults are the shipped ``[gripper]`` values, so older specs still load.
+    Fingers close along the tip's y axis (across the arm plane); gaps are between the pads' faces.
+    """
+
+    mass_kg: float = field(default=0.08, metadata=quantity(0.0, 10.0, lo_open=True))
+    palm_height_m: float = field(default=0.025, metadata=quantity(0.001, 0.5))
+    finger_length_m: float = field(default=0.06, metadata=quantity(0.005, 0.5))
+    pad_height_m: float = field(default=0.02, metadata=quantity(0.001, 0.2))
+    pad_width_m: float = field(default=0.03, metadata=quantity(0.001, 0.2))
+    pad_depth_m: float = field(default=0.012, metadata=quantity(0.001, 0.1))
+    open_gap_m: float = field(default=0.06, metadata=quantity(0.002, 0.5))
+    closed_gap_m: float = field(default=0.008, metadata=quantity(0.0, 0.5, lo_open=True))
+    grip_force_max_n: float = field(default=10.0, metadata=quantity(0.0, 1000.0, lo_open=True))
+    closing_speed_m_s: float = field(default=0.1, metadata=quantity(0.0, 10.0, lo_open=True))
+    servo_kp_n_m: float = field(default=2000.0, metadata=quantity(1.0, 1e7))
+    pad_friction: float = field(default=1.0, metadata=quantity(0.0, 5.0, lo_open=True))
+
+
 _SECTIONS: dict[str, type] = {
     "geometry": ArmGeometry,
     "tape": TapeProperties,
     "mass": ArmMasses,
     "limits": ArmLimits,
     "model": ArmModelOptions,
+    "gripper": GripperSpec,
 }
+# Sections an arm.toml may leave out (their dataclass defaults apply).
+_OPTIONAL_SECTIONS = frozenset({"gripper"})
 
 
 @dataclass(frozen=True)
@@ -113,6 +138,7 @@ class ArmSpec:
     Attributes:
         name: The arm's name.
         geometry, tape, mass, limits, model: The sections.
+        gripper: The gripper at the tip mount (optional section; defaults when absent).
         source_path: The file it was read from (empty for specs built in code).
         provenance: ``{"tape.thickness_m": Provenance(...)}`` for every quantity.
     """
@@ -126,12 +152,13 @@ class ArmSpec:
     description: str = ""
     source_path: str = ""
     provenance: dict[str, Provenance] = field(default_factory=dict, compare=False, hash=False)
+    gripper: GripperSpec = field(default_factory=GripperSpec)
 
     def replace(self, section: str, **values: Any) -> "ArmSpec":
         """A copy with some values of one section replaced (checked against the same ranges).
 
         Args:
-            section: ``geometry``, ``tape``, ``mass``, ``limits`` or ``model``.
+            section: ``geometry``, ``tape``, ``mass``, ``limits``, ``model`` or ``gripper``.
             **values: New values by field name, in the field's unit.
 
         Returns:
@@ -163,6 +190,11 @@ class ArmSpec:
             raise SpecError(where, "geometry.tape_reserve_m", "leaves no usable tape beyond l1_min_m + l2_min_m")
         if self.limits.hinge_soft_margin_deg >= g.hinge_limit_deg:
             raise SpecError(where, "limits.hinge_soft_margin_deg", f"must be below geometry.hinge_limit_deg = {g.hinge_limit_deg:g}")
+        gr = self.gripper
+        if gr.closed_gap_m >= gr.open_gap_m:
+            raise SpecError(where, "gripper.closed_gap_m", f"= {gr.closed_gap_m:g} must be below gripper.open_gap_m = {gr.open_gap_m:g}")
+        if gr.pad_height_m > gr.finger_length_m:
+            raise SpecError(where, "gripper.pad_height_m", f"= {gr.pad_height_m:g} must not exceed gripper.finger_length_m = {gr.finger_length_m:g}")
 
 
 def load_arm_spec(name_or_path: str | Path = DEFAULT_ARM) -> ArmSpec:
@@ -207,6 +239,9 @@ def arm_spec_from_dict(doc: dict[str, Any], path: str | Path = "<arm spec>") -> 
     sections = {}
     for sec, cls in _SECTIONS.items():
         if sec not in doc:
+            if sec in _OPTIONAL_SECTIONS:
+                sections[sec] = cls()
+                continue
             raise SpecError(path, sec, "missing section")
         sections[sec] = load_section(cls, doc[sec], path, sec, prov)
     spec = ArmSpec(name=name, description=str(doc.get("description", "")), source_path=str(path), provenance=prov, **sections)

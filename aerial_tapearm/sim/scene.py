@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from aerial_tapearm.arm.spec import ArmSpec
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.sim.arm_mjcf import ArmMjcf, arm_mjcf
+from aerial_tapearm.sim.gripper import gripper_mjcf
+from aerial_tapearm.sim.props import PayloadGeometry, payload_mjcf
 from aerial_tapearm.vehicle.spec import TestStand, VehicleSpec, load_vehicle_spec
 
 GROUND_RGBA = "0.35 0.4 0.45 1"
@@ -30,7 +32,7 @@ def mount_quat_wxyz(arm_pitch_rad: float) -> tuple[float, float, float, float]:
     return (math.cos(half), 0.0, -math.sin(half), 0.0)
 
 
-def _test_stand(world: ET.Element, vehicle: VehicleSpec, stand: TestStand) -> ET.Element:
+def _test_stand(root: ET.Element, world: ET.Element, vehicle: VehicleSpec, stand: TestStand) -> ET.Element:
     """The stand body at the mount pose, with its drawing; returns the body the arm base goes under."""
     h = vehicle.mount.height_m
     body = ET.SubElement(world, "body", {"name": "stand", "pos": _v(0, 0, h), "quat": _v(*mount_quat_wxyz(vehicle.mount.arm_pitch_rad))})
@@ -46,20 +48,38 @@ def _test_stand(world: ET.Element, vehicle: VehicleSpec, stand: TestStand) -> ET
     return body
 
 
-# kind -> builder ``(worldbody, vehicle, vehicle.body) -> parent body element of the arm base``.
-SCENE_BUILDERS: dict[str, Callable[[ET.Element, VehicleSpec, Any], ET.Element]] = {
+def _quadrotor(root: ET.Element, world: ET.Element, vehicle: VehicleSpec, body: Any) -> ET.Element:
+    from aerial_tapearm.sim.quadrotor_mjcf import quadrotor_scene_builder
+
+    return quadrotor_scene_builder(root, world, vehicle, body)
+
+
+SceneBuilder = Callable[[ET.Element, ET.Element, VehicleSpec, Any], ET.Element]
+
+# kind -> builder ``(mujoco root, worldbody, vehicle, vehicle.body) -> parent body element of the arm base``.
+SCENE_BUILDERS: dict[str, SceneBuilder] = {
     "test_stand": _test_stand,
+    "quadrotor": _quadrotor,
 }
 
 
-def register_scene_builder(kind: str, builder: Callable[[ET.Element, VehicleSpec, Any], ET.Element]) -> None:
-    """Register the scene builder of a vehicle kind: it adds the vehicle's bodies to the worldbody and
-    returns the body the arm base is fixed to (the arm's ``mount`` site sits at that body's origin)."""
+def register_scene_builder(kind: str, builder: SceneBuilder) -> None:
+    """Register the scene builder of a vehicle kind: it adds the vehicle's bodies to the worldbody (and
+    its actuators and sensors to the root) and returns the body the arm base is fixed to (the arm's
+    ``mount`` site sits at that body's origin)."""
     SCENE_BUILDERS[kind] = builder
 
 
 def build_scene_element(
-    vehicle: VehicleSpec | str, *, arm: ArmSpec | None = None, l1_ref_m: float | None = None, l2_ref_m: float | None = None
+    vehicle: VehicleSpec | str,
+    *,
+    arm: ArmSpec | None = None,
+    l1_ref_m: float | None = None,
+    l2_ref_m: float | None = None,
+    gripper: bool = False,
+    payload_kg: float | None = None,
+    payload_position_m: Sequence[float] = (0.0, 0.0),
+    props: Sequence[ET.Element] = (),
 ) -> tuple[ET.Element, ArmMjcf]:
     """Like :func:`build_scene`, but returns the ``<mujoco>`` element and the arm's MJCF parts."""
     spec = load_vehicle_spec(vehicle) if isinstance(vehicle, str) else vehicle
@@ -81,17 +101,42 @@ def build_scene_element(
     builder = SCENE_BUILDERS.get(spec.kind)
     if builder is None:
         raise SpecError(spec.source_path or spec.name, "kind", f"no scene builder for kind {spec.kind!r}")
-    parent = builder(world, spec, spec.body)
+    parent = builder(root, world, spec, spec.body)
     parts = arm_mjcf(arm_spec, dt, l1_ref_m, l2_ref_m)
     parts.attach(root, parent)
-    # Keyframe "home": the arm at its reference lengths, both cables just taut (zero tension).
+    left, right = parts.home_cable_lengths_m()
+    home = {"cable_left": left, "cable_right": right}
+    if gripper:
+        grip = gripper_mjcf(arm_spec, dt)
+        grip.attach(root, parts.tip)
+        home["gripper"] = grip.home_ctrl
+    if payload_kg is not None:
+        if gripper:
+            PayloadGeometry().check_fits(arm_spec.gripper)
+        world.append(payload_mjcf(payload_kg, payload_position_m))
+    for prop in props:
+        world.append(prop)
+    # Keyframe "home": the arm at its reference lengths, both cables just taut (zero tension), gripper
+    # open, every other actuator (rotors) at zero. ctrl is positional: build it from the actuator names.
+    actuators = root.find("actuator")
+    names = [a.get("name", "") for a in (list(actuators) if actuators is not None else [])]
+    ctrl = [home.get(n, 0.0) for n in names]
     keyframe = ET.SubElement(root, "keyframe")
-    ctrl = [0.0, 0.0, *parts.home_cable_lengths_m()]
     ET.SubElement(keyframe, "key", {"name": "home", "ctrl": _v(*ctrl)})
     return root, parts
 
 
-def build_scene(vehicle: VehicleSpec | str, *, arm: ArmSpec | None = None, l1_ref_m: float | None = None, l2_ref_m: float | None = None) -> str:
+def build_scene(
+    vehicle: VehicleSpec | str,
+    *,
+    arm: ArmSpec | None = None,
+    l1_ref_m: float | None = None,
+    l2_ref_m: float | None = None,
+    gripper: bool = False,
+    payload_kg: float | None = None,
+    payload_position_m: Sequence[float] = (0.0, 0.0),
+    props: Sequence[ET.Element] = (),
+) -> str:
     """MJCF text of a vehicle's scene: ground, light, the vehicle at its mount pose and the arm under it.
 
     Args:
@@ -99,6 +144,11 @@ def build_scene(vehicle: VehicleSpec | str, *, arm: ArmSpec | None = None, l1_re
         arm: Another arm spec to use instead of the vehicle's (e.g. other model options).
         l1_ref_m, l2_ref_m: Reference lengths of the arm model, m (default: the arm spec's initial
             lengths). qpos0 and ctrl = 0 of the two drives correspond to them.
+        gripper: Put the gripper of :mod:`aerial_tapearm.sim.gripper` at the arm's tip mount.
+        payload_kg: Add a payload of this mass (:func:`aerial_tapearm.sim.props.payload_mjcf`).
+        payload_position_m: Where the payload's bottom centre is in the world, (x, y) on the ground or
+            (x, y, z), m.
+        props: More world bodies, e.g. :func:`aerial_tapearm.sim.props.shelf_mjcf`.
 
     Returns:
         The MJCF document, ready for ``mujoco.MjModel.from_xml_string``.
@@ -106,6 +156,8 @@ def build_scene(vehicle: VehicleSpec | str, *, arm: ArmSpec | None = None, l1_re
     Raises:
         SpecError: The vehicle or arm spec is invalid, or the reference lengths are out of range.
     """
-    root, _ = build_scene_element(vehicle, arm=arm, l1_ref_m=l1_ref_m, l2_ref_m=l2_ref_m)
+    root, _ = build_scene_element(
+        vehicle, arm=arm, l1_ref_m=l1_ref_m, l2_ref_m=l2_ref_m, gripper=gripper, payload_kg=payload_kg, payload_position_m=payload_position_m, props=props
+    )
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
