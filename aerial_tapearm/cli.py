@@ -358,6 +358,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TapeArmError as exc:
         print(f"tapearm: internal error: {exc}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # the reader went away (``tapearm ... | head``)
+        sys.stderr.close()
+        return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -117,7 +117,7 @@ class MujocoArmBackend(ArmBackend):
         if not self._active or phys is None:
             raise TapeArmError("mujoco arm backend: write() while not active")
         phys.command_inputs(command.q1_m, command.q2_m, command.q1_rate_m_s, command.q2_rate_m_s)
-        phys.command_cables(command.cable_left_m, command.cable_right_m)
+        phys.command_cables(command.cable_left_m, command.cable_right_m, command.cable_left_rate_m_s, command.cable_right_rate_m_s)
         self._gripper_cmd = command.gripper_closed
         if self.gripper is not None:
             self.gripper.command(command.gripper_closed)
@@ -125,4 +125,4 @@ class MujocoArmBackend(ArmBackend):
             for i in range(self._substeps):
                 if i % self._sync_every == 0:
                     phys.sync_tape_properties()
-                phys.step()
+                phys.step()  # interpolates the setpoints along their rates every physics step

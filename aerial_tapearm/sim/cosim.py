@@ -65,10 +65,11 @@ class CoSimulation:
         self._base_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "arm_base")
         self._ground_geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
         self._arm_bodies = self._subtree(self._base_body)
-        payload_body = self.payload.body_id if self.payload is not None else -1
+        payload_body = self.payload._body if self.payload is not None else -1
         self._arm_bodies_no_payload = np.array([b for b in self._arm_bodies if b != payload_body])
+        self._arm_geoms = np.array([g for g in range(self.model.ngeom) if int(self.model.geom_bodyid[g]) in set(int(b) for b in self._arm_bodies_no_payload)])
         mujoco.mj_forward(self.model, self.data)
-        self.payload_z0_m = float(self.payload.position_world_m()[2]) if self.payload is not None else math.nan
+        self.payload_z0_m = float(self.payload.position_world_m[2]) if self.payload is not None else math.nan
         if self.vehicle is not None:
             self.setpoint_world_m = self.vehicle.position_world_m().copy()
         else:
@@ -106,6 +107,7 @@ class CoSimulation:
         for i in range(n):
             if i % self._sync_every == 0:
                 self.arm.sync_tape_properties()
+            self.arm.interpolate_commands()
             if self.vehicle is not None:
                 self.vehicle.control(self.time_s, self.setpoint_world_m, self.mount_wrench_on_vehicle(), self.motors_enabled)
             mujoco.mj_step(self.model, self.data)
@@ -143,8 +145,13 @@ class CoSimulation:
         return self.vehicle.on_ground() if self.vehicle is not None else True
 
     def arm_lowest_z_m(self) -> float:
-        """Lowest height above the ground of the arm's bodies and its tip (payload excluded), m."""
-        z = self.data.xpos[self._arm_bodies_no_payload, 2]
+        """Lowest height above the ground of the arm and its gripper (payload excluded), m.
+
+        Taken over the geoms' bounding spheres, so it is a lower bound of the true clearance.
+        """
+        if self._arm_geoms.size == 0:
+            return float(self.data.xpos[self._arm_bodies_no_payload, 2].min())
+        z = self.data.geom_xpos[self._arm_geoms, 2] - self.model.geom_rbound[self._arm_geoms]
         return float(z.min())
 
     def arm_ground_contacts(self) -> int:
@@ -160,7 +167,7 @@ class CoSimulation:
         return n
 
     def payload_world_m(self) -> np.ndarray:
-        return self.payload.position_world_m() if self.payload is not None else np.full(3, math.nan)
+        return self.payload.position_world_m if self.payload is not None else np.full(3, math.nan)
 
     def payload_held(self) -> bool:
         """The gripper holds the payload."""
@@ -179,7 +186,7 @@ class CoSimulation:
         """A named target in the arm plane: ``payload`` (its grasp point) or ``payload_above`` (5 cm above)."""
         if self.payload is None:
             raise SpecError("<scenario>", "target", f"{target!r} needs a payload (world.payload_kg > 0)")
-        p = self.payload.grasp_point_world_m()
+        p = self.payload.grasp_point_world_m
         if target == "payload_above":
             p = p + np.array([0.0, 0.0, 0.05])
         return self.world_to_arm_plane_m(p)

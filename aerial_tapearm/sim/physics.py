@@ -123,6 +123,8 @@ class ArmPhysics:
         self._arm_bodies = np.array(sub)
         self._warnings = np.array([w.number for w in data.warning])
         self._layout: ArmLayout | None = None
+        self._drive_cmd: tuple[float, float, float, float, float] | None = None
+        self._cable_cmd: tuple[float, float, float, float, float] | None = None
 
     # ----------------------------------------------------------------------------------------------
     # Construction
@@ -157,6 +159,8 @@ class ArmPhysics:
         else:
             mujoco.mj_resetData(self.model, self.data)
         self._warnings = np.array([w.number for w in self.data.warning])
+        self._drive_cmd = None
+        self._cable_cmd = None
         self.sync_tape_properties()
         mujoco.mj_forward(self.model, self.data)
 
@@ -266,27 +270,43 @@ class ArmPhysics:
     # Commands
 
     def command_inputs(self, q1_m: float, q2_m: float, q1_rate_m_s: float = 0.0, q2_rate_m_s: float = 0.0) -> None:
-        """Command the tape growth q1 and the node travel q2, m (the paper's inputs), with velocity feedforward.
+        """Command the tape growth q1 and the node travel q2, m (the paper's inputs), with their rates, m/s.
 
-        The drives are position servos with damping, force = kp (ctrl - q) - kv q_dot, which trail a
-        moving reference by kv/kp times its rate; the rate feedforward (m/s) leads the setpoint by that
-        much, as a servo with velocity feedforward would, so both drives track without lag.
+        The setpoint moves on at the given rates until the next command (:meth:`interpolate_commands`,
+        called every physics step), as a servo drive interpolates between the controller's ticks; and
+        since the drives are position servos with damping, force = kp (ctrl - q) - kv q_dot, which trail
+        a moving setpoint by kv/kp times its rate, the rate also leads the setpoint by that much
+        (velocity feedforward), so both drives track without lag or a jolt at every tick.
         """
+        self._drive_cmd = (self.time_s, q1_m, q2_m, q1_rate_m_s, q2_rate_m_s)
+        self.interpolate_commands()
+
+    def interpolate_commands(self) -> None:
+        """Advance the drive and cable setpoints along their commanded rates to the current time."""
         m = self.model
-        for name, q, rate in (("tape_extension", q1_m, q1_rate_m_s), ("node_travel", q2_m, q2_rate_m_s)):
-            a = self._act[name]
-            kp, kv = -float(m.actuator_biasprm[a, 1]), -float(m.actuator_biasprm[a, 2])
-            self.data.ctrl[a] = q + (kv / kp) * rate if kp > 0 else q
+        if self._drive_cmd is not None:
+            t0, q1, q2, r1, r2 = self._drive_cmd
+            dt = self.time_s - t0
+            for name, q, rate in (("tape_extension", q1, r1), ("node_travel", q2, r2)):
+                a = self._act[name]
+                kp, kv = -float(m.actuator_biasprm[a, 1]), -float(m.actuator_biasprm[a, 2])
+                lead = (kv / kp) * rate if kp > 0 else 0.0
+                self.data.ctrl[a] = q + rate * dt + lead
+        if self._cable_cmd is not None:
+            t0, left, right, rl, rr = self._cable_cmd
+            dt = self.time_s - t0
+            self.data.ctrl[self._act["cable_left"]] = left + rl * dt
+            self.data.ctrl[self._act["cable_right"]] = right + rr * dt
 
     def command_lengths(self, l1_m: float, l2_m: float) -> None:
         """Command section lengths through q1, q2 (l1 = q1 + q2 + l1(0), l2 = -q2 + l2(0)), m."""
         q1, q2 = inputs_from_lengths(l1_m, l2_m, self.l1_ref_m, self.l2_ref_m)
         self.command_inputs(float(q1), float(q2))
 
-    def command_cables(self, left_m: float, right_m: float) -> None:
-        """Command the cable winches' lengths, m (a cable longer than its routing goes slack)."""
-        self.data.ctrl[self._act["cable_left"]] = left_m
-        self.data.ctrl[self._act["cable_right"]] = right_m
+    def command_cables(self, left_m: float, right_m: float, left_rate_m_s: float = 0.0, right_rate_m_s: float = 0.0) -> None:
+        """Command the cable winches' lengths, m (a cable longer than its routing goes slack), with their rates, m/s."""
+        self._cable_cmd = (self.time_s, left_m, right_m, left_rate_m_s, right_rate_m_s)
+        self.interpolate_commands()
 
     @property
     def cable_commands_m(self) -> tuple[float, float]:
@@ -353,6 +373,7 @@ class ArmPhysics:
     def step(self, n: int = 1) -> None:
         """Advance n physics steps, then check for warnings and non-finite state."""
         for _ in range(n):
+            self.interpolate_commands()
             mujoco.mj_step(self.model, self.data)
         self.check()
 

@@ -37,6 +37,10 @@ def _none(*_args: Any) -> None:
 def build_world(vehicle: VehicleSpec, world: WorldOptions) -> BuiltWorld:
     """The world of a scenario for a vehicle.
 
+    On the test stand the arm has no gripper (its tip is the tool point, as in the paper's bench
+    demonstrations); a flying vehicle's arm carries the gripper, and a payload (with an optional shelf
+    and crevice around it) is placed when ``world.payload_kg > 0``.
+
     Args:
         vehicle: The vehicle (its kind selects how it is built and flown).
         world: Payload, shelf, wind and feedforward options.
@@ -48,4 +52,36 @@ def build_world(vehicle: VehicleSpec, world: WorldOptions) -> BuiltWorld:
         root, _parts = build_scene_element(vehicle)
         ET.indent(root)
         return BuiltWorld(ET.tostring(root, encoding="unicode"), 0.0, _none, _none, _none)
+    if vehicle.kind == "quadrotor":
+        return _quadrotor_world(vehicle, world)
     raise SpecError(vehicle.source_path or vehicle.name, "kind", f"no co-simulation for vehicle kind {vehicle.kind!r}")
+
+
+def _quadrotor_world(vehicle: VehicleSpec, world: WorldOptions) -> BuiltWorld:
+    from aerial_tapearm.sim.gripper import GripperPhysics, tool_length_m
+    from aerial_tapearm.sim.props import Crevice, PayloadPhysics, shelf_mjcf
+    from aerial_tapearm.sim.vehicle_physics import QuadrotorPhysics
+
+    has_payload = world.payload_kg > 0
+    props = []
+    position: tuple[float, ...] = world.payload_position_m
+    if has_payload and world.shelf:
+        crevice = Crevice(center_world_m=world.payload_position_m, floor_height_m=world.shelf_height_m)
+        props.append(shelf_mjcf(crevice))
+        position = (*world.payload_position_m, world.shelf_height_m)
+    root, _parts = build_scene_element(vehicle, gripper=True, payload_kg=world.payload_kg if has_payload else None, payload_position_m=position, props=props)
+    ET.indent(root)
+    spec = vehicle.body
+
+    def make_vehicle(model: mujoco.MjModel, data: mujoco.MjData, w: WorldOptions, seed: int) -> Any:
+        from aerial_tapearm.sim.physics import ArmPhysics
+
+        return QuadrotorPhysics(model, data, spec, ArmPhysics(model, data, vehicle.arm), w, seed)
+
+    def make_gripper(model: mujoco.MjModel, data: mujoco.MjData) -> Any:
+        return GripperPhysics(model, data)
+
+    def make_payload(model: mujoco.MjModel, data: mujoco.MjData) -> Any:
+        return PayloadPhysics(model, data) if has_payload else None
+
+    return BuiltWorld(ET.tostring(root, encoding="unicode"), tool_length_m(vehicle.arm), make_vehicle, make_gripper, make_payload)
