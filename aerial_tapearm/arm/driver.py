@@ -13,8 +13,9 @@ angle while the tape extends or retracts (both cables follow the length, from th
 Redundancy rule for a task-space target given without l1 or theta: walk the target's family of
 configurations from the minimum-|theta| end (node at l1_min, long distal section) towards the node-down
 end (short distal section) and take the first configuration whose statics hold with margin: cable
-tension <= the limit, and the distal tape's compression (cable pull minus the load's axial pull) at most
-1 / ``buckling_safety_factor`` of its buckling load. Unloaded, that is the minimum-|theta| configuration;
+tension times ``planning_margin`` <= the limit, and the distal tape's compression (cable pull minus the
+load's axial pull) at most 1 / (``buckling_safety_factor`` x ``planning_margin``) of its buckling load,
+and the same for the proximal tape, which the cables press on their way from the base to the node. Unloaded, that is the minimum-|theta| configuration;
 carrying a load at a bend it moves the node down, shortening the distal column the cable compresses.
 """
 
@@ -70,6 +71,8 @@ class DriverConfig:
         command_timeout_s: Hold when no command arrives for this long while moving, s (None: never).
         theta_kp: Proportional gain of the bend-angle loop, rad of cable-geometry correction per rad of error.
         theta_ki_per_s: Integral gain of the bend-angle loop, 1/s.
+        theta_kd_s: Derivative gain of the bend-angle loop, rad of correction per rad/s of rate error, s:
+            damps the swing of a loaded distal section.
         theta_correction_max_deg: Largest correction the loop may add, deg.
         pretension_n: Tension kept on the slack cable so the joint is held both ways, N.
         pretension_gain_m_per_n_s: Rate at which both cables shorten per newton of missing pretension, m/(N s).
@@ -82,11 +85,16 @@ class DriverConfig:
         tool_length_m: Task-space targets are for the tool point this far beyond the tip mount along
             the distal axis (a gripper's grasp point), m. The tool extends link 2 rigidly, so the
             kinematics stay those of the paper with l2 + tool_length_m.
+        tool_mass_kg: Mass of the tool at the tip (a gripper), counted in the statics checks, kg.
+        planning_margin: The redundancy rule asks this much more margin (on tension and on buckling)
+            than a command must have, so a configuration it picks stays acceptable while the target
+            moves a little (a tracked reach from a drifting vehicle).
     """
 
     command_timeout_s: float | None = 0.5
     theta_kp: float = 0.5
     theta_ki_per_s: float = 4.0
+    theta_kd_s: float = 0.3
     theta_correction_max_deg: float = 15.0
     pretension_n: float = 0.5
     pretension_gain_m_per_n_s: float = 0.002
@@ -97,6 +105,8 @@ class DriverConfig:
     goal_tolerance_m: float = 1e-4
     family_samples: int = 64
     tool_length_m: float = 0.0
+    tool_mass_kg: float = 0.0
+    planning_margin: float = 1.15
 
 
 @dataclass(frozen=True)
@@ -474,12 +484,13 @@ class ArmDriver:
         l1, l2 = lengths_from_inputs(q[0], q[1], g.l1_initial_m, g.l2_initial_m)
         return float(l1), float(l2), float(q[2])
 
-    def _statics(self, l2_m: float, theta_rad: float) -> BendStatics:
+    def _statics(self, l2_m: float, theta_rad: float, l1_m: float | None = None) -> BendStatics:
         carrying = self._gripper_closed if self._plan_carrying is None else self._plan_carrying
         payload = self.config.payload_kg if carrying else 0.0
-        return bend_statics(self.spec, l2_m, theta_rad, tip_mass_kg=self.spec.mass.tip_mount_kg + payload, gravity_arm_m_s2=self.config.gravity_arm_m_s2)
+        tip = self.spec.mass.tip_mount_kg + self.config.tool_mass_kg + payload
+        return bend_statics(self.spec, l2_m, theta_rad, tip_mass_kg=tip, gravity_arm_m_s2=self.config.gravity_arm_m_s2, l1_m=l1_m, other_cable_tension_n=self.config.pretension_n)
 
-    def _check_config(self, l1_m: float, l2_m: float, theta_rad: float) -> None:
+    def _check_config(self, l1_m: float, l2_m: float, theta_rad: float, margin: float = 1.0) -> None:
         for name, v in (("l1_m", l1_m), ("l2_m", l2_m), ("theta_rad", theta_rad)):
             if not math.isfinite(v):
                 raise CommandRefused(f"{name} = {v} is not a finite number")
@@ -493,15 +504,21 @@ class ArmDriver:
             raise CommandRefused(f"l2 = {l2_m:.4f} m is below l2_min = {lim.l2_min_m:g} m")
         if l1_m + l2_m > lim.length_max_m + 1e-12:
             raise CommandRefused(f"l1 + l2 = {l1_m + l2_m:.3f} m exceeds the tape available, {lim.length_max_m:g} m ({g.tape_length_m:g} m less {g.tape_reserve_m:g} m on the reel)")
-        s = self._statics(l2_m, theta_rad)
+        s = self._statics(l2_m, theta_rad, l1_m)
         tmax = self.spec.limits.cable_tension_max_n
-        if s.tension_n > tmax:
+        if s.tension_n * margin > tmax:
             raise CommandRefused(f"the bend needs {s.tension_n:.1f} N of cable tension, more than the {tmax:g} N limit (l2 = {l2_m:.3f} m, theta = {math.degrees(theta_rad):.1f} deg)")
-        allowed = s.buckling_load_n / self.config.buckling_safety_factor
+        allowed = s.buckling_load_n / (self.config.buckling_safety_factor * margin)
         if s.distal_compression_n > allowed:
             raise CommandRefused(
                 f"the distal tape would buckle: {s.distal_compression_n:.1f} N of compression against a buckling load of {s.buckling_load_n:.1f} N "
                 f"(safety factor {self.config.buckling_safety_factor:g}; shorten l2 or reduce theta)"
+            )
+        allowed_prox = s.proximal_buckling_load_n / (self.config.buckling_safety_factor * margin)
+        if s.proximal_compression_n > allowed_prox:
+            raise CommandRefused(
+                f"the proximal tape would buckle: the cables press it with {s.proximal_compression_n:.1f} N against a buckling load of "
+                f"{s.proximal_buckling_load_n:.1f} N (safety factor {self.config.buckling_safety_factor:g}; shorten l1 or reduce the load's lever)"
             )
 
     def _choose_from_family(self, x_m: float, y_m: float, lim: KinematicLimits) -> tuple[float, float, float]:
@@ -513,7 +530,7 @@ class ArmDriver:
         for c in family:
             cfg = (float(c.l1_m), float(c.l2_m) - self.config.tool_length_m, float(c.theta_rad))
             try:
-                self._check_config(*cfg)
+                self._check_config(*cfg, margin=self.config.planning_margin)
                 return cfg
             except CommandRefused as exc:
                 reasons.append(str(exc))
@@ -536,7 +553,8 @@ class ArmDriver:
         lim_corr = math.radians(cfg.theta_correction_max_deg)
         if dt > 0:
             self._theta_integral = float(np.clip(self._theta_integral + cfg.theta_ki_per_s * err * dt, -lim_corr, lim_corr))
-        corr = float(np.clip(cfg.theta_kp * err + self._theta_integral, -lim_corr, lim_corr))
+        err_rate = float(self._ref_vel[2]) - meas.theta_rate_rad_s
+        corr = float(np.clip(cfg.theta_kp * err + cfg.theta_kd_s * err_rate + self._theta_integral, -lim_corr, lim_corr))
         th_cmd = th_ref + corr
         # pretension loop: shorten both cables until the slacker one carries the pretension
         slack = min(meas.cable_left_tension_n, meas.cable_right_tension_n)

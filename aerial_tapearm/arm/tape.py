@@ -176,6 +176,10 @@ class BendStatics:
         distal_compression_n: Axial compression of the distal tape (cable pull minus the tensile load
             component along the distal section), N.
         buckling_load_n: Critical compression of the distal section as a cantilever column, N.
+        proximal_compression_n: Axial compression of the proximal tape: the cables run alongside it from
+            the base to the node, so both cables' tensions press it, less the pull of what hangs below
+            the node, N (0 when l1 was not given).
+        proximal_buckling_load_n: Critical compression of the proximal section, N (inf when l1 was not given).
     """
 
     tension_n: float
@@ -183,11 +187,13 @@ class BendStatics:
     restoring_moment_nm: float
     distal_compression_n: float
     buckling_load_n: float
+    proximal_compression_n: float = 0.0
+    proximal_buckling_load_n: float = math.inf
 
     @property
     def buckles(self) -> bool:
-        """True when the distal tape's compression exceeds its buckling load."""
-        return self.distal_compression_n > self.buckling_load_n
+        """True when either tape section's compression exceeds its buckling load."""
+        return self.distal_compression_n > self.buckling_load_n or self.proximal_compression_n > self.proximal_buckling_load_n
 
 
 def bend_statics(
@@ -196,6 +202,8 @@ def bend_statics(
     theta_rad: float,
     tip_mass_kg: float | None = None,
     gravity_arm_m_s2: tuple[float, float] = (0.0, GRAVITY_M_S2),
+    l1_m: float | None = None,
+    other_cable_tension_n: float = 0.0,
 ) -> BendStatics:
     """Cable tension that holds a bend against the joint spring and the loads on the distal section.
 
@@ -211,9 +219,13 @@ def bend_statics(
         theta_rad: Bend angle, rad (sign picks the pulling cable).
         tip_mass_kg: Mass at the tip, kg (default: the tip mount alone).
         gravity_arm_m_s2: Gravity in the arm plane (x, y), m/s^2; (0, 9.81) hangs the arm down.
+        l1_m: Proximal length, m; given, the proximal section's compression and buckling load are
+            computed too.
+        other_cable_tension_n: Tension kept on the slack cable (pretension), N; it presses the
+            proximal tape as well.
 
     Returns:
-        The statics, including the distal compression and its buckling load.
+        The statics, including each section's compression and buckling load.
     """
     tape = spec.tape
     d = spec.geometry.cable_offset_m
@@ -237,8 +249,16 @@ def bend_statics(
     axial_gravity = (m_tip + rho * l2_m) * (gx * ux + gy * uy)  # along u: positive pulls the tip outwards
     compression = tension * cos_cable - axial_gravity
     q_axial = -rho * (gx * ux + gy * uy)  # compressive weight per length along the distal column
-    p_cr = float(buckling_load_n(pair_ei_nm2(tape), l2_m, q_axial))
-    return BendStatics(tension, side, abs(restoring), compression, p_cr)
+    ei = pair_ei_nm2(tape)
+    p_cr = float(buckling_load_n(ei, l2_m, q_axial))
+    if l1_m is None:
+        return BendStatics(tension, side, abs(restoring), compression, p_cr)
+    # Proximal section (along +y of the arm plane): both cables press it; what hangs below the node
+    # (node, distal tape, tip) pulls it along y with its weight's y component.
+    below_kg = spec.mass.node_kg + rho * l2_m + m_tip
+    prox_compression = tension + other_cable_tension_n - below_kg * gy
+    p_cr_prox = float(buckling_load_n(ei, l1_m, -rho * gy))
+    return BendStatics(tension, side, abs(restoring), compression, p_cr, prox_compression, p_cr_prox)
 
 
 def tape_summary(spec: ArmSpec) -> dict[str, float]:

@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from aerial_tapearm.control.mixer import MixerResult, QuadMixer
 from aerial_tapearm.control.rotation import (
+    cross3,
     matrix_to_quat,
     quat_canonical,
     quat_conjugate,
@@ -131,7 +132,7 @@ class MountWrench:
 
     def torque_about_com_body_nm(self, mount_position_body_m: ArrayLike) -> NDArray[np.float64]:
         """Torque of this wrench about the vehicle's centre of mass, body frame, N m: ``tau + r x F``."""
-        return self.torque_body_nm + np.cross(_vec3(mount_position_body_m), self.force_body_n)
+        return self.torque_body_nm + cross3(_vec3(mount_position_body_m), self.force_body_n)
 
 
 @dataclass(frozen=True)
@@ -267,9 +268,9 @@ class FlightController:
             thrust_w[:2] *= thrust_w[2] * self._tan_tilt_max / h
         z_d = thrust_w / np.linalg.norm(thrust_w)
         x_c = np.array([math.cos(sp.yaw_rad), math.sin(sp.yaw_rad), 0.0])
-        y_d = np.cross(z_d, x_c)
+        y_d = cross3(z_d, x_c)
         y_d /= np.linalg.norm(y_d)
-        x_d = np.cross(y_d, z_d)
+        x_d = cross3(y_d, z_d)
         q_d = matrix_to_quat(np.column_stack([x_d, y_d, z_d]))
         self._att_sp = q_d
         # Collective: the thrust vector's component along the current body z axis.
@@ -304,10 +305,10 @@ class FlightController:
         self._prev_rates = w.copy()
         alpha = self._kp_rate * err + self._rate_int - self._kd_rate * self._rate_dot_est
         j = self.inertia_kg_m2
-        torque = j @ alpha + np.cross(w, j @ w)
+        torque = j @ alpha + cross3(w, j @ w)
         ff = np.zeros(3)
         if self.feedforward:
-            ff = self._ff_torque + np.cross(self.mount_position_body_m, self._ff_force)
+            ff = self._ff_torque + cross3(self.mount_position_body_m, self._ff_force)
             torque = torque - ff
         mix = self.mixer.mix(self._collective, torque)
         grow = self._ki_rate * err * dt

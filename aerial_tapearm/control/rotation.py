@@ -12,6 +12,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 
+def cross3(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
+    """Cross product of two 3-vectors (much faster than ``np.cross`` on single vectors)."""
+    a0, a1, a2 = (float(x) for x in np.asarray(a).reshape(3))
+    b0, b1, b2 = (float(x) for x in np.asarray(b).reshape(3))
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def quat_normalize(q: ArrayLike) -> NDArray[np.float64]:
     """Unit quaternion (w, x, y, z), shape (4,)."""
     q = np.array(q, dtype=float)
@@ -84,12 +91,12 @@ def quat_from_two_vectors(u: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
     v = np.asarray(v, dtype=float) / np.linalg.norm(v)
     c = float(u @ v)
     if c < -1.0 + 1e-9:
-        axis = np.cross(u, [1.0, 0.0, 0.0])
+        axis = cross3(u, [1.0, 0.0, 0.0])
         if np.linalg.norm(axis) < 1e-6:
-            axis = np.cross(u, [0.0, 1.0, 0.0])
+            axis = cross3(u, [0.0, 1.0, 0.0])
         axis /= np.linalg.norm(axis)
         return np.array([0.0, *axis])
-    return quat_normalize(np.array([1.0 + c, *np.cross(u, v)]))
+    return quat_normalize(np.array([1.0 + c, *cross3(u, v)]))
 
 
 def tilt_rad(q: ArrayLike) -> float:

@@ -277,6 +277,8 @@ def run_scenario(
                     outcome = Outcome(failed=f"timed out after {s.timeout_s:g} s of simulated time")
                     break
                 outcome = step.update(ctx)
+                if ctx.first_arm_motion_s is not None and s.action not in ("take_off", "land"):
+                    ctx.mark_arm_motion()  # the manipulation phase runs from the first arm motion to the last step before landing
                 arm = driver.update(dt)
                 ctx._arm_state = arm
                 sim.advance(dt)

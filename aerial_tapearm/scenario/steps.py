@@ -133,13 +133,15 @@ class Hover(Step):
 
 
 class GoTo(Step):
-    """Fly to a position (world frame), or by an offset from the current setpoint."""
+    """Fly to a position (world frame), or by an offset from the current setpoint, moving the setpoint
+    there at a given speed (so the vehicle follows a ramp, not a step)."""
 
     action = "go_to"
     needs_vehicle = True
     params = {
         "position_m": Param("vec3", -1000.0, 1000.0, optional=True, doc="target in the world frame (x, y, z), m"),
         "offset_m": Param("vec3", -1000.0, 1000.0, optional=True, doc="target relative to the current setpoint, m"),
+        "speed_m_s": Param("float", 0.01, 20.0, default=1.0, doc="speed of the setpoint along the way, m/s"),
         "acceptance_m": Param("float", 0.01, 10.0, default=ARRIVE_RADIUS_M, doc="arrival radius, m"),
     }
 
@@ -150,14 +152,21 @@ class GoTo(Step):
 
     def start(self, ctx: Context) -> Outcome:
         super().start(ctx)
+        self._sp = ctx.setpoint_world_m()
         if self.p["position_m"] is not None:
-            ctx.set_setpoint_world_m(np.array(self.p["position_m"]))
+            self._goal = np.array(self.p["position_m"], dtype=float)
         else:
-            ctx.set_setpoint_world_m(ctx.setpoint_world_m() + np.array(self.p["offset_m"]))
+            self._goal = self._sp + np.array(self.p["offset_m"], dtype=float)
         return RUNNING
 
     def update(self, ctx: Context) -> Outcome:
-        return DONE if _arrived(ctx, self.p["acceptance_m"]) else RUNNING
+        delta = self._goal - self._sp
+        dist = float(np.linalg.norm(delta))
+        step = self.p["speed_m_s"] * ctx.control_dt_s
+        self._sp = self._goal.copy() if dist <= step else self._sp + delta * (step / dist)
+        ctx.set_setpoint_world_m(self._sp)
+        at_goal = bool(np.allclose(self._sp, self._goal))
+        return DONE if at_goal and _arrived(ctx, self.p["acceptance_m"]) else RUNNING
 
 
 class _ArmMove(Step):

@@ -26,7 +26,8 @@ from aerial_tapearm.sim.physics import ArmPhysics
 from aerial_tapearm.vehicle.spec import VehicleSpec, load_vehicle_spec
 
 CONTROL_DT_S = 0.01  # the arm driver's and the scenario's tick, s
-SYNC_EVERY_S = 0.005  # how often the tape's run-time properties are refreshed, s
+SYNC_LENGTH_M = 0.001  # the tape's run-time properties are refreshed when l1 + l2 has moved this much, m
+BLOCK_S = 0.002  # the co-simulation's inner period: flight rate loop, setpoint interpolation, s
 
 
 class CoSimulation:
@@ -59,7 +60,8 @@ class CoSimulation:
         if abs(ratio - round(ratio)) > 1e-9:
             raise SpecError(self.vehicle_spec.source_path, "physics.timestep_s", f"must divide the {self.control_dt_s:g} s control period")
         self._substeps = int(round(ratio))
-        self._sync_every = max(1, int(round(SYNC_EVERY_S / self.dt_s)))
+        self.block_steps = max(1, int(round(BLOCK_S / self.dt_s)))
+        self._synced = (math.nan, math.nan)
         self.vehicle = built.make_vehicle(self.model, self.data, self.world, seed)
         self.has_vehicle = self.vehicle is not None
         self._base_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "arm_base")
@@ -90,7 +92,10 @@ class CoSimulation:
     def make_driver(self, config: DriverConfig | None = None) -> ArmDriver:
         """The arm driver over this simulation's arm (activated)."""
         backend = MujocoArmBackend(physics=self.arm, control_dt_s=self.control_dt_s, step_physics=False, gripper=self.gripper)
-        cfg = config or DriverConfig(tool_length_m=self.tool_length_m, payload_kg=self.world.payload_kg, gravity_arm_m_s2=self.arm.gravity_arm_plane_m_s2)
+        tool_mass = self.arm_spec.gripper.mass_kg if self.gripper is not None else 0.0
+        cfg = config or DriverConfig(
+            tool_length_m=self.tool_length_m, tool_mass_kg=tool_mass, payload_kg=self.world.payload_kg, gravity_arm_m_s2=self.arm.gravity_arm_plane_m_s2
+        )
         driver = ArmDriver(self.arm_spec, backend, cfg)
         driver.activate()
         return driver
@@ -102,15 +107,29 @@ class CoSimulation:
         return float(self.data.time)
 
     def advance(self, duration_s: float) -> None:
-        """Advance the physics by ``duration_s`` (a whole number of physics steps)."""
+        """Advance the physics by ``duration_s`` (a whole number of physics steps).
+
+        The work is done in blocks of ``block_steps`` physics steps (the flight controller's rate-loop
+        period): at each block the flight controller runs (its loops are due at multiples of it) and
+        the tape's run-time properties are refreshed when a length has changed by more than
+        ``SYNC_LENGTH_M``; at every physics step the arm's drive and cable setpoints move on along their
+        rates.
+        """
         n = int(round(duration_s / self.dt_s))
-        for i in range(n):
-            if i % self._sync_every == 0:
+        k = self.block_steps
+        done = 0
+        while done < n:
+            steps = min(k, n - done)
+            lengths = (self.arm.l1_m, self.arm.l2_m)
+            if abs(lengths[0] - self._synced[0]) + abs(lengths[1] - self._synced[1]) > SYNC_LENGTH_M:
                 self.arm.sync_tape_properties()
-            self.arm.interpolate_commands()
+                self._synced = lengths
             if self.vehicle is not None:
                 self.vehicle.control(self.time_s, self.setpoint_world_m, self.mount_wrench_on_vehicle(), self.motors_enabled)
-            mujoco.mj_step(self.model, self.data)
+            for _ in range(steps):
+                self.arm.interpolate_commands()
+                mujoco.mj_step(self.model, self.data)
+            done += steps
         self.arm.check()
 
     # ------------------------------------------------------------------ measurements
@@ -156,15 +175,13 @@ class CoSimulation:
 
     def arm_ground_contacts(self) -> int:
         """Number of contacts between the arm (with its gripper) and the ground."""
-        n = 0
-        arm = set(int(b) for b in self._arm_bodies_no_payload)
-        for c in self.data.contact[: self.data.ncon]:
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if self._ground_geom in (g1, g2):
-                other = g2 if g1 == self._ground_geom else g1
-                if int(self.model.geom_bodyid[other]) in arm:
-                    n += 1
-        return n
+        n = int(self.data.ncon)
+        if n == 0 or self._arm_geoms.size == 0:
+            return 0
+        g = self.data.contact.geom[:n]
+        ground = g == self._ground_geom
+        other = np.where(ground[:, 0], g[:, 1], np.where(ground[:, 1], g[:, 0], -1))
+        return int(np.isin(other, self._arm_geoms).sum())
 
     def payload_world_m(self) -> np.ndarray:
         return self.payload.position_world_m if self.payload is not None else np.full(3, math.nan)
@@ -183,13 +200,23 @@ class CoSimulation:
         return float(x), float(y)
 
     def target_arm_plane_m(self, target: str) -> tuple[float, float]:
-        """A named target in the arm plane: ``payload`` (its grasp point) or ``payload_above`` (5 cm above)."""
+        """A named target in the arm plane: ``payload`` (its grasp point) or ``payload_above`` (5 cm above).
+
+        On a flying vehicle the target is taken relative to where the arm base would be with the
+        vehicle level at its position setpoint (the vehicle's nominal pose), not its instantaneous
+        pose: feeding the vehicle's small attitude motions back into the arm's command would close a
+        loop through the mount wrench and excite the vehicle.
+        """
         if self.payload is None:
             raise SpecError("<scenario>", "target", f"{target!r} needs a payload (world.payload_kg > 0)")
         p = self.payload.grasp_point_world_m
         if target == "payload_above":
             p = p + np.array([0.0, 0.0, 0.05])
-        return self.world_to_arm_plane_m(p)
+        if self.vehicle is None:
+            return self.world_to_arm_plane_m(p)
+        base = self.setpoint_world_m + self.vehicle.spec.mount.position_body_m()
+        x, y = base_to_arm_plane(np.asarray(p) - base)
+        return float(x), float(y)
 
     def video_writer(self, path: Path) -> Any:
         """A video writer that captures frames of this simulation at 30 fps of simulated time."""

@@ -123,8 +123,11 @@ class ArmPhysics:
         self._arm_bodies = np.array(sub)
         self._warnings = np.array([w.number for w in data.warning])
         self._layout: ArmLayout | None = None
-        self._drive_cmd: tuple[float, float, float, float, float] | None = None
-        self._cable_cmd: tuple[float, float, float, float, float] | None = None
+        # setpoints of (tape_extension, node_travel, cable_left, cable_right): ctrl = base + rate (t - t0)
+        self._sp_act = np.array([self._act[a] for a in ("tape_extension", "node_travel", "cable_left", "cable_right")])
+        self._sp_base = np.array(data.ctrl[self._sp_act], dtype=float)
+        self._sp_rate = np.zeros(4)
+        self._sp_t0 = np.zeros(4)
 
     # ----------------------------------------------------------------------------------------------
     # Construction
@@ -158,9 +161,10 @@ class ArmPhysics:
             mujoco.mj_resetDataKeyframe(self.model, self.data, key)
         else:
             mujoco.mj_resetData(self.model, self.data)
-        self._warnings = np.array([w.number for w in self.data.warning])
-        self._drive_cmd = None
-        self._cable_cmd = None
+        self._warnings = np.array(self.data.warning.number)
+        self._sp_base[:] = self.data.ctrl[self._sp_act]
+        self._sp_rate[:] = 0.0
+        self._sp_t0[:] = self.data.time
         self.sync_tape_properties()
         mujoco.mj_forward(self.model, self.data)
 
@@ -278,25 +282,24 @@ class ArmPhysics:
         a moving setpoint by kv/kp times its rate, the rate also leads the setpoint by that much
         (velocity feedforward), so both drives track without lag or a jolt at every tick.
         """
-        self._drive_cmd = (self.time_s, q1_m, q2_m, q1_rate_m_s, q2_rate_m_s)
+        m = self.model
+        for i, (name, q, rate) in enumerate((("tape_extension", q1_m, q1_rate_m_s), ("node_travel", q2_m, q2_rate_m_s))):
+            a = self._act[name]
+            kp, kv = -float(m.actuator_biasprm[a, 1]), -float(m.actuator_biasprm[a, 2])
+            self._sp_base[i] = q + ((kv / kp) * rate if kp > 0 else 0.0)
+            self._sp_rate[i] = rate
+            self._sp_t0[i] = self.time_s
         self.interpolate_commands()
 
+    def _hold_ctrl_as_setpoints(self) -> None:
+        """Take the current ctrl of the drives and cables as their (still) setpoints."""
+        self._sp_base[:] = self.data.ctrl[self._sp_act]
+        self._sp_rate[:] = 0.0
+        self._sp_t0[:] = self.data.time
+
     def interpolate_commands(self) -> None:
-        """Advance the drive and cable setpoints along their commanded rates to the current time."""
-        m = self.model
-        if self._drive_cmd is not None:
-            t0, q1, q2, r1, r2 = self._drive_cmd
-            dt = self.time_s - t0
-            for name, q, rate in (("tape_extension", q1, r1), ("node_travel", q2, r2)):
-                a = self._act[name]
-                kp, kv = -float(m.actuator_biasprm[a, 1]), -float(m.actuator_biasprm[a, 2])
-                lead = (kv / kp) * rate if kp > 0 else 0.0
-                self.data.ctrl[a] = q + rate * dt + lead
-        if self._cable_cmd is not None:
-            t0, left, right, rl, rr = self._cable_cmd
-            dt = self.time_s - t0
-            self.data.ctrl[self._act["cable_left"]] = left + rl * dt
-            self.data.ctrl[self._act["cable_right"]] = right + rr * dt
+        """Move the drive and cable setpoints on along their commanded rates to the current time."""
+        self.data.ctrl[self._sp_act] = self._sp_base + self._sp_rate * (self.data.time - self._sp_t0)
 
     def command_lengths(self, l1_m: float, l2_m: float) -> None:
         """Command section lengths through q1, q2 (l1 = q1 + q2 + l1(0), l2 = -q2 + l2(0)), m."""
@@ -305,7 +308,9 @@ class ArmPhysics:
 
     def command_cables(self, left_m: float, right_m: float, left_rate_m_s: float = 0.0, right_rate_m_s: float = 0.0) -> None:
         """Command the cable winches' lengths, m (a cable longer than its routing goes slack), with their rates, m/s."""
-        self._cable_cmd = (self.time_s, left_m, right_m, left_rate_m_s, right_rate_m_s)
+        self._sp_base[2:] = (left_m, right_m)
+        self._sp_rate[2:] = (left_rate_m_s, right_rate_m_s)
+        self._sp_t0[2:] = self.time_s
         self.interpolate_commands()
 
     @property
@@ -357,7 +362,7 @@ class ArmPhysics:
 
     def check(self) -> None:
         """Raise :class:`SimulationError` on any new MuJoCo warning or a non-finite state."""
-        counts = np.array([w.number for w in self.data.warning])
+        counts = np.array(self.data.warning.number)
         new = np.nonzero(counts > self._warnings)[0]
         if new.size:
             names = [mujoco.mjtWarning(int(i)).name for i in new]
@@ -453,6 +458,7 @@ class ArmPhysics:
             pull = float(np.clip(pull - side * gain * (theta_rad - self.theta_rad) * self.dt_s, lo, hi))
             self.data.ctrl[act_pull] = pull
             self.data.ctrl[act_slack] = slack
+            self._hold_ctrl_as_setpoints()
             mujoco.mj_step(self.model, self.data)
         self.check()
         mujoco.mj_forward(self.model, self.data)
