@@ -23,9 +23,10 @@ def _backend_params() -> list:
     return params
 
 
-# Tolerances per backend: the mock mirrors commands exactly; MuJoCo is physics (drive servo stiffness,
-# joint compliance, the bend-angle loop's settling), see the MuJoCo backend's docstring.
-TOL = {"mock": {"length_m": 1e-6, "theta_deg": 1e-3}, "mujoco": {"length_m": 0.01, "theta_deg": 1.0}}
+# Tolerances per backend: the mock mirrors commands exactly, so lengths match to 1e-6 m, and its angle
+# is the commanded cable geometry's, which still carries the bend loop's decaying correction (0.05 deg);
+# MuJoCo is physics (drive servo stiffness, joint compliance, the loop's settling), see the backend.
+TOL = {"mock": {"length_m": 1e-6, "theta_deg": 0.05}, "mujoco": {"length_m": 0.01, "theta_deg": 1.0}}
 
 
 def make_driver(name: str, spec: ArmSpec, **cfg) -> ArmDriver:
@@ -71,7 +72,7 @@ def test_joint_move_arrives_within_rate_and_acceleration_limits(backend_name: st
     goal = (0.5, 0.3, math.radians(20.0))
     d.command_joint(*goal)
     states = run_until_arrived(d, 30.0)
-    states += settle(d, 1.5)
+    states += settle(d, 4.0)  # the bend-angle loop's integrator settles in a few seconds
     s = states[-1]
     tol = TOL[backend_name]
     assert s.arrived
@@ -188,19 +189,30 @@ def test_redundancy_rule_unloaded_takes_min_angle(arm_spec: ArmSpec) -> None:
 
 
 def test_redundancy_rule_loaded_moves_node_down_and_holds(arm_spec: ArmSpec) -> None:
-    """With 0.2 kg in the gripper at a lateral offset the min-angle configuration's long distal column
-    would buckle under the cable's compression; the rule moves the node down until it holds."""
+    """With 0.2 kg in the gripper at a lateral offset, the min-angle configuration's long distal column
+    would buckle under the cable's compression; the rule moves the node down until both sections hold
+    (the cables press the proximal section too, so it cannot go all the way down)."""
     d = make_driver("mock", arm_spec, payload_kg=0.2)
     d.grab()
-    x, y = 0.15, 1.2
+    x, y = 0.12, 0.8
     l1, l2, th = d.plan_task(x, y)
     assert l1 > arm_spec.geometry.l1_min_m + 0.05
-    s = bend_statics(arm_spec, l2, th, tip_mass_kg=arm_spec.mass.tip_mount_kg + 0.2)
+    s = bend_statics(arm_spec, l2, th, tip_mass_kg=arm_spec.mass.tip_mount_kg + 0.2, l1_m=l1, other_cable_tension_n=d.config.pretension_n)
     assert s.distal_compression_n <= s.buckling_load_n / 1.5
+    assert s.proximal_compression_n <= s.proximal_buckling_load_n / 1.5
     assert s.tension_n <= arm_spec.limits.cable_tension_max_n
     # and the min-angle configuration is indeed one the tape cannot hold
     with pytest.raises(CommandRefused, match="buckle|tension"):
         d.plan_task(x, y, l1_m=arm_spec.geometry.l1_min_m)
+
+
+def test_long_loaded_bend_buckles_the_proximal_section(arm_spec: ArmSpec) -> None:
+    """The same load and offset 1.2 m below the base: every configuration either buckles the long
+    distal column or, with the node low, the long proximal one that the cables press."""
+    d = make_driver("mock", arm_spec, payload_kg=0.2)
+    d.grab()
+    with pytest.raises(CommandRefused, match="proximal tape would buckle"):
+        d.plan_task(0.12, 1.4)
 
 
 def test_no_configuration_holds_is_refused_with_reasons(arm_spec: ArmSpec) -> None:

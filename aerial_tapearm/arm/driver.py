@@ -93,8 +93,8 @@ class DriverConfig:
 
     command_timeout_s: float | None = 0.5
     theta_kp: float = 0.5
-    theta_ki_per_s: float = 4.0
-    theta_kd_s: float = 0.3
+    theta_ki_per_s: float = 1.0
+    theta_kd_s: float = 0.0
     theta_correction_max_deg: float = 15.0
     pretension_n: float = 0.5
     pretension_gain_m_per_n_s: float = 0.002

@@ -95,6 +95,7 @@ class ArmModelOptions:
     pinch_damping_ratio: float = field(default=0.5, metadata=quantity(0.0, 10.0))
     hinge_omega_dt_max: float = field(default=0.5, metadata=quantity(0.01, 1.0))
     housing_half_size_m: float = field(default=0.05, metadata=quantity(0.001, 1.0))
+    cable_servo_kv_n_s_m: float = field(default=0.0, metadata=quantity(0.0, 1e6))
 
 
 @dataclass(frozen=True)

@@ -98,6 +98,11 @@ def _arrived(ctx: Context, radius_m: float = ARRIVE_RADIUS_M) -> bool:
     return bool(err < radius_m and np.linalg.norm(ctx.velocity_world_m_s()) < ARRIVE_SPEED_M_S)
 
 
+def _fresh(ctx: Context, step: "Step") -> bool:
+    """The arm state was produced after the step started (so it reflects the step's own command)."""
+    return ctx.arm_state.t_s > step.t0_s + 1e-9
+
+
 def _refused(exc: CommandRefused) -> Outcome:
     return Outcome(failed=f"arm refused the command: {exc}")
 
@@ -195,7 +200,7 @@ class _ArmMove(Step):
         except CommandRefused as exc:
             return _refused(exc)
         s = ctx.arm_state
-        if s.arrived:
+        if s.arrived and _fresh(ctx, self):
             ctx.mark_arm_motion()
             if self._arrived_t is None:
                 self._arrived_t = ctx.t_s
@@ -323,7 +328,7 @@ class Reach(Step):
             return _refused(exc)
         s = ctx.arm_state
         walking = self._l1_goal is not None and self.p["track"] and abs(self._l1_now - self._l1_goal) > 1e-9
-        if s.arrived and not walking:
+        if s.arrived and not walking and _fresh(ctx, self):
             ctx.mark_arm_motion()
             x, y = self._target(ctx)
             tool = ctx.driver.config.tool_length_m
@@ -439,7 +444,7 @@ class Stow(Step):
 
     def update(self, ctx: Context) -> Outcome:
         ctx.driver.keepalive()
-        if ctx.arm_state.arrived:
+        if ctx.arm_state.arrived and _fresh(ctx, self):
             ctx.mark_arm_motion()
             return DONE
         return RUNNING

@@ -64,7 +64,6 @@ class MujocoArmBackend(ArmBackend):
         self.sync_every_s = sync_every_s
         self._active = False
         self._gripper_cmd = False
-        self._prev: tuple[float, float, float, float] | None = None
 
     def configure(self, spec: ArmSpec) -> None:
         if self.physics is None:
@@ -88,11 +87,7 @@ class MujocoArmBackend(ArmBackend):
         if phys is None:
             raise TapeArmError("mujoco arm backend: read() before configure()")
         t, l1, l2, th = phys.time_s, phys.l1_m, phys.l2_m, phys.theta_rad
-        rates = (0.0, 0.0, 0.0)
-        if self._prev is not None and t > self._prev[0]:
-            dt = t - self._prev[0]
-            rates = ((l1 - self._prev[1]) / dt, (l2 - self._prev[2]) / dt, (th - self._prev[3]) / dt)
-        self._prev = (t, l1, l2, th)
+        rates = (phys.l1_rate_m_s, phys.l2_rate_m_s, phys.theta_rate_rad_s)
         cl, cr = phys.cable_lengths_m
         tl, tr = phys.cable_tensions_n
         g = self.gripper

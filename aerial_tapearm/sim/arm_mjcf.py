@@ -195,7 +195,7 @@ def hinge_armature_kg_m2(stiffness_nm_rad: float, dt_s: float, omega_dt_max: flo
     return stiffness_nm_rad * (dt_s / omega_dt_max) ** 2
 
 
-def arm_layout(spec: ArmSpec, dt_s: float, l1_m: float, l2_m: float) -> ArmLayout:
+def arm_layout(spec: ArmSpec, dt_s: float, l1_m: float, l2_m: float, tip_load_kg: float = 0.0) -> ArmLayout:
     """Masses, inertias, stiffness, armature and damping of every body and joint at lengths l1, l2.
 
     Args:
@@ -257,7 +257,8 @@ def arm_layout(spec: ArmSpec, dt_s: float, l1_m: float, l2_m: float) -> ArmLayou
     # Pinch: damped for the bend mode held by a taut cable (cable servo stiffness kp d^2 plus the joint).
     k_pinch = pinched_joint_stiffness_nm_rad(spec.tape)
     d = spec.geometry.cable_offset_m
-    i_pinch = _composite_inertia(chain[n_prox + 1 :], l1_m)
+    # what the tip carries beyond the tip mount (a gripper, a payload) adds to the bend mode's inertia
+    i_pinch = _composite_inertia(chain[n_prox + 1 :], l1_m) + tip_load_kg * l2_m**2
     k_bend_mode = k_pinch + opts.cable_servo_kp_n_m * d**2
     pinch = HingeProps(k_pinch, 0.0, 2.0 * opts.pinch_damping_ratio * math.sqrt(k_bend_mode * i_pinch))
 
@@ -579,6 +580,7 @@ def arm_mjcf(spec: ArmSpec, dt_s: float, l1_ref_m: float | None = None, l2_ref_m
                 "name": f"cable_{side}",
                 "tendon": f"cable_{side}",
                 "kp": _f(opts.cable_servo_kp_n_m),
+                "kv": _f(opts.cable_servo_kv_n_s_m),
                 "ctrlrange": _v(c_lo, c_hi),
                 "forcerange": _v(-lim.cable_tension_max_n, 0.0),
                 "ctrllimited": "true",

@@ -54,6 +54,8 @@ class CoSimulation:
         self.gripper = built.make_gripper(self.model, self.data)
         self.payload = built.make_payload(self.model, self.data)
         self.tool_length_m = built.tool_length_m
+        if self.gripper is not None:
+            self.arm.tip_load_kg = self.arm_spec.gripper.mass_kg + self.world.payload_kg
         self.dt_s = float(self.model.opt.timestep)
         self.control_dt_s = CONTROL_DT_S
         ratio = self.control_dt_s / self.dt_s

@@ -93,6 +93,7 @@ class ArmPhysics:
         self._dist_hinge_j = [_id(model, obj.mjOBJ_JOINT, s) for s in dh]
         self._pinch_j = _id(model, obj.mjOBJ_JOINT, "pinch")
         self._pinch_q = int(model.jnt_qposadr[self._pinch_j])
+        self._pinch_v = int(model.jnt_dofadr[self._pinch_j])
         self._hinge_q = np.array([model.jnt_qposadr[j] for j in self._prox_hinge_j + self._dist_hinge_j])
         self._act = {a: _id(model, obj.mjOBJ_ACTUATOR, a) for a in ("tape_extension", "node_travel", "cable_left", "cable_right")}
         self._ten = {t: _id(model, obj.mjOBJ_TENDON, t) for t in ("tape_extension", "node_travel", "cable_left", "cable_right")}
@@ -123,6 +124,9 @@ class ArmPhysics:
         self._arm_bodies = np.array(sub)
         self._warnings = np.array([w.number for w in data.warning])
         self._layout: ArmLayout | None = None
+        # Mass carried beyond the tip mount (gripper, payload), kg: it sets the pinch joint's damping for
+        # the loaded bend mode (see arm_layout).
+        self.tip_load_kg = 0.0
         # setpoints of (tape_extension, node_travel, cable_left, cable_right): ctrl = base + rate (t - t0)
         self._sp_act = np.array([self._act[a] for a in ("tape_extension", "node_travel", "cable_left", "cable_right")])
         self._sp_base = np.array(data.ctrl[self._sp_act], dtype=float)
@@ -200,6 +204,21 @@ class ArmPhysics:
     def theta_rad(self) -> float:
         """Measured pinch angle, rad (> 0 bends the tip towards arm-plane +x)."""
         return float(self.data.qpos[self._pinch_q])
+
+    @property
+    def theta_rate_rad_s(self) -> float:
+        """Rate of the pinch angle, rad/s (as from a joint encoder's velocity)."""
+        return float(self.data.qvel[self._pinch_v])
+
+    @property
+    def l1_rate_m_s(self) -> float:
+        """Rate of the proximal length, m/s."""
+        return float(self.data.qvel[self._prox_slide_v].sum())
+
+    @property
+    def l2_rate_m_s(self) -> float:
+        """Rate of the distal length, m/s."""
+        return float(self.data.qvel[self._dist_slide_v].sum())
 
     @property
     def bend_angles_rad(self) -> Array:
@@ -307,9 +326,16 @@ class ArmPhysics:
         self.command_inputs(float(q1), float(q2))
 
     def command_cables(self, left_m: float, right_m: float, left_rate_m_s: float = 0.0, right_rate_m_s: float = 0.0) -> None:
-        """Command the cable winches' lengths, m (a cable longer than its routing goes slack), with their rates, m/s."""
-        self._sp_base[2:] = (left_m, right_m)
-        self._sp_rate[2:] = (left_rate_m_s, right_rate_m_s)
+        """Command the cable winches' lengths, m (a cable longer than its routing goes slack), with their rates, m/s.
+
+        Like :meth:`command_inputs`: the setpoint moves on at the rate, led by kv/kp times it.
+        """
+        m = self.model
+        for i, (name, length, rate) in enumerate((("cable_left", left_m, left_rate_m_s), ("cable_right", right_m, right_rate_m_s)), start=2):
+            a = self._act[name]
+            kp, kv = -float(m.actuator_biasprm[a, 1]), -float(m.actuator_biasprm[a, 2])
+            self._sp_base[i] = length + ((kv / kp) * rate if kp > 0 else 0.0)
+            self._sp_rate[i] = rate
         self._sp_t0[2:] = self.time_s
         self.interpolate_commands()
 
@@ -339,7 +365,7 @@ class ArmPhysics:
         """
         l1 = max(self.l1_m, 0.5 * self.spec.geometry.l1_min_m)
         l2 = max(self.l2_m, 0.5 * self.spec.geometry.l2_min_m)
-        lay = arm_layout(self.spec, self.dt_s, l1, l2)
+        lay = arm_layout(self.spec, self.dt_s, l1, l2, self.tip_load_kg)
         m = self.model
         self._write_body(self._bodies["base"], self._geoms["base"], lay.base)
         self._write_body(self._bodies["pinch_link"], self._geoms["pinch_link"], lay.pinch_link)
