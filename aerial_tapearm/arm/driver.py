@@ -71,8 +71,12 @@ class DriverConfig:
         command_timeout_s: Hold when no command arrives for this long while moving, s (None: never).
         theta_kp: Proportional gain of the bend-angle loop, rad of cable-geometry correction per rad of error.
         theta_ki_per_s: Integral gain of the bend-angle loop, 1/s.
-        theta_kd_s: Derivative gain of the bend-angle loop, rad of correction per rad/s of rate error, s:
-            damps the swing of a loaded distal section.
+        theta_kd_s_per_kg_m2: Derivative gain of the bend-angle loop per unit of the inertia carried
+            about the pinch (tip mount, tool and payload at l2 + tool length), s/(kg m^2): the gain, in rad
+            of correction per rad/s of rate error, damps the swing of a loaded distal section and fades
+            for a light one (0.3 s for 0.3 kg at 0.5 m).
+        theta_rate_filter_hz: Cut-off of the low-pass on the measured bend rate the derivative uses, Hz
+            (well below the control rate, so the tension-only cables do not chatter).
         theta_correction_max_deg: Largest correction the loop may add, deg.
         pretension_n: Tension kept on the slack cable so the joint is held both ways, N.
         pretension_gain_m_per_n_s: Rate at which both cables shorten per newton of missing pretension, m/(N s).
@@ -94,7 +98,8 @@ class DriverConfig:
     command_timeout_s: float | None = 0.5
     theta_kp: float = 0.5
     theta_ki_per_s: float = 1.0
-    theta_kd_s: float = 0.0
+    theta_kd_s_per_kg_m2: float = 4.0
+    theta_rate_filter_hz: float = 5.0
     theta_correction_max_deg: float = 15.0
     pretension_n: float = 0.5
     pretension_gain_m_per_n_s: float = 0.002
@@ -185,6 +190,7 @@ class ArmDriver:
         self._queue: list[np.ndarray] = []
         self._mode = Mode.IDLE
         self._theta_integral = 0.0
+        self._theta_rate_f = 0.0
         self._take_up_m = 0.0
         self._gripper_closed = False
         self._last_command_t: float | None = None
@@ -553,8 +559,14 @@ class ArmDriver:
         lim_corr = math.radians(cfg.theta_correction_max_deg)
         if dt > 0:
             self._theta_integral = float(np.clip(self._theta_integral + cfg.theta_ki_per_s * err * dt, -lim_corr, lim_corr))
-        err_rate = float(self._ref_vel[2]) - meas.theta_rate_rad_s
-        corr = float(np.clip(cfg.theta_kp * err + cfg.theta_kd_s * err_rate + self._theta_integral, -lim_corr, lim_corr))
+        if dt > 0:
+            a = 1.0 - math.exp(-2.0 * math.pi * cfg.theta_rate_filter_hz * dt)
+            self._theta_rate_f += a * (meas.theta_rate_rad_s - self._theta_rate_f)
+        err_rate = float(self._ref_vel[2]) - self._theta_rate_f
+        # derivative gain scheduled with the inertia that swings about the pinch (tip mount, tool, payload)
+        carried = self.spec.mass.tip_mount_kg + cfg.tool_mass_kg + (cfg.payload_kg if self._gripper_closed else 0.0)
+        kd = cfg.theta_kd_s_per_kg_m2 * carried * (l2 + cfg.tool_length_m) ** 2
+        corr = float(np.clip(cfg.theta_kp * err + kd * err_rate + self._theta_integral, -lim_corr, lim_corr))
         th_cmd = th_ref + corr
         # pretension loop: shorten both cables until the slacker one carries the pretension
         slack = min(meas.cable_left_tension_n, meas.cable_right_tension_n)
