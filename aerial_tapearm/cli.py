@@ -19,6 +19,7 @@ from aerial_tapearm.errors import LimitError, TapeArmError, UserError
 
 EXIT_OK = 0
 EXIT_USAGE = 2
+DEFAULT_SCENARIO = "deploy"  # what `tapearm run` runs on its own: hover at 3 m, deploy the arm to 2 m
 
 Row = dict[str, Any]
 
@@ -238,9 +239,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     from aerial_tapearm.scenario.runner import run_scenario
     from aerial_tapearm.scenario.spec import load_scenario, scenario_files
 
-    if args.all == (args.scenario is not None):
-        raise UserError("give one SCENARIO file, or --all")
-    paths = scenario_files() if args.all else [Path(args.scenario)]
+    if args.all and args.scenario is not None:
+        raise UserError("give one SCENARIO file, or --all, not both")
+    paths = scenario_files() if args.all else [Path(args.scenario or DEFAULT_SCENARIO)]
     specs = [load_scenario(p) for p in paths]  # every file checked before anything runs
     out_root = Path(args.out)
     rows = []
@@ -288,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_explore)
 
     p = sub.add_parser("run", help="run a scenario in the co-simulation: verdict, summary.json, log.mcap, plots (and video)")
-    p.add_argument("scenario", nargs="?", default=None, help="scenario file (a path, or a name in scenarios/)")
+    p.add_argument("scenario", nargs="?", default=None, help=f"scenario file (a path, or a name in scenarios/; default: {DEFAULT_SCENARIO})")
     p.add_argument("--all", action="store_true", help="run every scenario in scenarios/, each into OUT/<name>/")
     p.add_argument("--out", default="out/run", help="output folder (default: %(default)s)")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")

@@ -54,7 +54,7 @@ class QuadrotorPhysics:
         self._vel = _sensor(model, "imu_linvel")
         self._quat = _sensor(model, "imu_quat")
         self._gyro = _sensor(model, "imu_gyro")
-        carried = arm.arm_mass_kg + world.payload_kg
+        carried = arm.arm_mass_kg  # what it carries for sure; a payload it picks up is left to the integrators
         self.controller = FlightController(spec, feedforward=world.feedforward, nominal_carried_mass_kg=carried)
         dt = float(model.opt.timestep)
         gust = None
