@@ -80,8 +80,9 @@ class _Context:
     def setpoint_world_m(self) -> np.ndarray:
         return self.sim.setpoint_world_m.copy()
 
-    def set_setpoint_world_m(self, p: np.ndarray) -> None:
+    def set_setpoint_world_m(self, p: np.ndarray, velocity_world_m_s: np.ndarray | None = None) -> None:
         self.sim.setpoint_world_m = np.asarray(p, dtype=float).copy()
+        self.sim.setpoint_velocity_world_m_s = np.zeros(3) if velocity_world_m_s is None else np.asarray(velocity_world_m_s, dtype=float).copy()
 
     def on_ground(self) -> bool:
         return bool(self.sim.on_ground())

@@ -41,7 +41,7 @@ class Context(Protocol):
 
     def setpoint_world_m(self) -> np.ndarray: ...
 
-    def set_setpoint_world_m(self, p: np.ndarray) -> None: ...
+    def set_setpoint_world_m(self, p: np.ndarray, velocity_world_m_s: np.ndarray | None = None) -> None: ...
 
     def on_ground(self) -> bool: ...
 
@@ -168,8 +168,13 @@ class GoTo(Step):
         delta = self._goal - self._sp
         dist = float(np.linalg.norm(delta))
         step = self.p["speed_m_s"] * ctx.control_dt_s
-        self._sp = self._goal.copy() if dist <= step else self._sp + delta * (step / dist)
-        ctx.set_setpoint_world_m(self._sp)
+        if dist <= step:
+            self._sp = self._goal.copy()
+            velocity = np.zeros(3)
+        else:
+            self._sp = self._sp + delta * (step / dist)
+            velocity = delta / dist * self.p["speed_m_s"]
+        ctx.set_setpoint_world_m(self._sp, velocity)
         at_goal = bool(np.allclose(self._sp, self._goal))
         return DONE if at_goal and _arrived(ctx, self.p["acceptance_m"]) else RUNNING
 

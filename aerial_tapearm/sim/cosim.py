@@ -78,6 +78,7 @@ class CoSimulation:
             self.setpoint_world_m = self.vehicle.position_world_m().copy()
         else:
             self.setpoint_world_m = np.zeros(3)
+        self.setpoint_velocity_world_m_s = np.zeros(3)
         self.motors_enabled = False
 
     # ------------------------------------------------------------------ construction helpers
@@ -127,7 +128,7 @@ class CoSimulation:
                 self.arm.sync_tape_properties()
                 self._synced = lengths
             if self.vehicle is not None:
-                self.vehicle.control(self.time_s, self.setpoint_world_m, self.mount_wrench_on_vehicle(), self.motors_enabled)
+                self.vehicle.control(self.time_s, self.setpoint_world_m, self.mount_wrench_on_vehicle(), self.motors_enabled, self.setpoint_velocity_world_m_s)
             for _ in range(steps):
                 self.arm.interpolate_commands()
                 mujoco.mj_step(self.model, self.data)

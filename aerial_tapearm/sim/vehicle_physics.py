@@ -99,12 +99,21 @@ class QuadrotorPhysics:
         z = float(self.position_world_m()[2])
         return z <= self.landed_height_m + ON_GROUND_HEIGHT_SLACK_M and float(np.linalg.norm(self.velocity_world_m_s())) < ON_GROUND_SPEED_M_S
 
-    def control(self, t_s: float, setpoint_world_m: Array, wrench: MountWrench, motors_enabled: bool) -> None:
-        """One physics step of flight control: rotor commands, and the wind's drag on the body."""
+    def control(self, t_s: float, setpoint_world_m: Array, wrench: MountWrench, motors_enabled: bool, velocity_world_m_s: Array | None = None) -> None:
+        """One block of flight control: rotor commands, and the wind's drag on the body.
+
+        Args:
+            t_s: Simulation time, s.
+            setpoint_world_m: Position setpoint, world, m.
+            wrench: The wrench the arm puts on the vehicle, body frame.
+            motors_enabled: False holds the rotors at zero thrust.
+            velocity_world_m_s: Velocity feedforward of a moving setpoint, world, m/s.
+        """
         if motors_enabled:
             if not self._was_enabled:
                 self.controller.reset()
-            out = self.controller.update(self.state(), Setpoint.hold(setpoint_world_m), wrench, t_s)
+            vel = np.zeros(3) if velocity_world_m_s is None else np.asarray(velocity_world_m_s, dtype=float)
+            out = self.controller.update(self.state(), Setpoint(np.asarray(setpoint_world_m, dtype=float), 0.0, vel), wrench, t_s)
             self.data.ctrl[self._rotors] = out.thrust_per_rotor_n
         else:
             self.data.ctrl[self._rotors] = 0.0
