@@ -236,6 +236,8 @@ def cmd_explore(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Run one scenario (or all of them) and report the verdict; exit 0 passed, 1 failed, 2 bad input."""
+    if args.video:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen, before MuJoCo is imported
     from aerial_tapearm.scenario.runner import run_scenario
     from aerial_tapearm.scenario.spec import load_scenario, scenario_files
 

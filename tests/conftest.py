@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+
+# Offscreen rendering (the video test) needs a headless GL chosen before MuJoCo is first imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import pytest
 
 from aerial_tapearm.arm.kinematics import KinematicLimits

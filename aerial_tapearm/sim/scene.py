@@ -93,6 +93,7 @@ def build_scene_element(
     ET.SubElement(vis, "headlight", {"diffuse": "0.6 0.6 0.6", "ambient": "0.3 0.3 0.3", "specular": "0 0 0"})
     ET.SubElement(root, "default")
     asset = ET.SubElement(root, "asset")
+    ET.SubElement(asset, "texture", {"name": "skybox", "type": "skybox", "builtin": "gradient", "rgb1": "0.45 0.6 0.75", "rgb2": "0.05 0.07 0.1", "width": "256", "height": "1536"})
     ET.SubElement(asset, "texture", {"name": "groundplane", "type": "2d", "builtin": "checker", "rgb1": "0.2 0.3 0.4", "rgb2": "0.1 0.2 0.3", "width": "300", "height": "300", "mark": "edge", "markrgb": "0.8 0.8 0.8"})
     ET.SubElement(asset, "material", {"name": "groundplane", "texture": "groundplane", "texuniform": "true", "texrepeat": "5 5", "reflectance": "0.2"})
     world = ET.SubElement(root, "worldbody")
