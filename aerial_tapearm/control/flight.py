@@ -1,4 +1,4 @@
-"""Cascaded quadrotor flight controller (PX4-like), pure numpy, with feedforward of the arm's mount wrench.
+"""Cascaded quadrotor flight controller (PX4-like), pure Python (no MuJoCo), with feedforward of the arm's mount wrench.
 
 Loops, each at its own rate from ``[control]`` of the vehicle spec (periods are whole multiples of the
 physics step, checked when the spec is loaded)::
@@ -35,14 +35,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from aerial_tapearm.control.mixer import MixerResult, QuadMixer
 from aerial_tapearm.control.rotation import (
+    columns_to_quat_t,
     cross3,
-    matrix_to_quat,
-    quat_canonical,
-    quat_conjugate,
-    quat_from_two_vectors,
-    quat_multiply,
+    cross3_t,
+    quat_conj_multiply_canonical_t,
+    quat_from_two_vectors_t,
+    quat_multiply_t,
     quat_normalize,
-    quat_to_matrix,
+    quat_to_matrix_t,
+    quat_z_axis_t,
 )
 
 E_Z = np.array([0.0, 0.0, 1.0])
@@ -50,7 +51,13 @@ E_Z = np.array([0.0, 0.0, 1.0])
 
 def _vec3(x: ArrayLike) -> NDArray[np.float64]:
     """A float copy of a 3-vector (never a view: MuJoCo's sensor arrays change under it)."""
-    return np.array(x, dtype=float).reshape(3)
+    a = np.array(x, dtype=float)
+    return a if a.shape == (3,) else a.reshape(3)
+
+
+def _floats(x: ArrayLike) -> list[float]:
+    """A vector's components as Python floats (``tolist`` of the float arrays the dataclasses hold)."""
+    return x.tolist() if type(x) is np.ndarray else np.asarray(x, dtype=float).tolist()  # type: ignore[union-attr]
 
 
 @dataclass(frozen=True)
@@ -127,7 +134,9 @@ class MountWrench:
             r_body_site: Rotation body-from-site, shape (3, 3) (identity when the arm base is aligned
                 with the body, as the quadrotor model mounts it).
         """
-        r = np.eye(3) if r_body_site is None else np.asarray(r_body_site, dtype=float)
+        if r_body_site is None:
+            return cls(-_vec3(force_site_n), -_vec3(torque_site_nm))
+        r = np.asarray(r_body_site, dtype=float)
         return cls(-(r @ _vec3(force_site_n)), -(r @ _vec3(torque_site_nm)))
 
     def torque_about_com_body_nm(self, mount_position_body_m: ArrayLike) -> NDArray[np.float64]:
@@ -167,6 +176,11 @@ class FlightController:
 
     Call :meth:`update` every physics step (or at any whole multiple of the rate-loop period) with the
     simulation time; each loop runs when its period has elapsed and holds its output in between.
+    :meth:`update_thrusts` is the same step returning only the rotor commands (what a simulation loop
+    needs), without building the :class:`ControlOutput`.
+
+    The loops work on plain Python floats (numpy's per-call overhead on 3-vectors would dominate);
+    their internal state is held as tuples.
 
     Args:
         spec: The quadrotor spec (mass, inertia, rotors, mount, ``[control]`` gains and rates).
@@ -189,156 +203,259 @@ class FlightController:
         self.mixer = QuadMixer.from_rotor_spec(spec.rotor)  # type: ignore[attr-defined]
         self.period_s = {"position": 1.0 / c.position_rate_hz, "attitude": 1.0 / c.attitude_rate_hz, "rate": 1.0 / c.rate_rate_hz}
         self._tol_s = 1e-9 + 1e-6 * min(self.period_s.values())
-        self._kp_pos = np.array([c.position_p_xy_1_s, c.position_p_xy_1_s, c.position_p_z_1_s])
-        self._kp_vel = np.array([c.velocity_p_xy_1_s, c.velocity_p_xy_1_s, c.velocity_p_z_1_s])
-        self._ki_vel = np.array([c.velocity_i_xy_1_s2, c.velocity_i_xy_1_s2, c.velocity_i_z_1_s2])
-        self._kd_vel = np.array([c.velocity_d_xy_unitless, c.velocity_d_xy_unitless, c.velocity_d_z_unitless])
-        self._kp_att = np.array([c.attitude_p_rp_1_s, c.attitude_p_rp_1_s, c.attitude_p_yaw_1_s])
+        # Everything the loops use, as plain floats.
+        self._dt_pos, self._dt_att, self._dt_rate = self.period_s["position"], self.period_s["attitude"], self.period_s["rate"]
+        self._kp_pos = (float(c.position_p_xy_1_s), float(c.position_p_z_1_s))
+        self._kp_vel = (float(c.velocity_p_xy_1_s), float(c.velocity_p_z_1_s))
+        self._ki_vel = (float(c.velocity_i_xy_1_s2), float(c.velocity_i_z_1_s2))
+        self._kd_vel = (float(c.velocity_d_xy_unitless), float(c.velocity_d_z_unitless))
+        self._vel_max = (float(c.velocity_max_xy_m_s), float(c.velocity_max_z_m_s))
+        self._accel_max_xy = float(c.accel_max_xy_m_s2)
+        self._kp_att = (float(c.attitude_p_rp_1_s), float(c.attitude_p_yaw_1_s))
         self._yaw_weight = min(1.0, max(0.0, c.attitude_p_yaw_1_s / c.attitude_p_rp_1_s)) if c.attitude_p_rp_1_s > 0 else 1.0
-        self._rate_max = np.radians([c.rate_max_rp_deg_s, c.rate_max_rp_deg_s, c.rate_max_yaw_deg_s])
-        self._kp_rate = np.array([c.rate_p_rp_1_s, c.rate_p_rp_1_s, c.rate_p_yaw_1_s])
-        self._ki_rate = np.array([c.rate_i_rp_1_s2, c.rate_i_rp_1_s2, c.rate_i_yaw_1_s2])
-        self._kd_rate = np.array([c.rate_d_rp_unitless, c.rate_d_rp_unitless, 0.0])
+        self._rate_max = tuple(np.radians([c.rate_max_rp_deg_s, c.rate_max_rp_deg_s, c.rate_max_yaw_deg_s]).tolist())
+        self._kp_rate = (float(c.rate_p_rp_1_s), float(c.rate_p_yaw_1_s))
+        self._ki_rate = (float(c.rate_i_rp_1_s2), float(c.rate_i_yaw_1_s2))
+        self._kd_rate = (float(c.rate_d_rp_unitless), 0.0)
+        self._rate_int_max = float(c.rate_integral_max_rad_s2)
         self._tan_tilt_max = math.tan(math.radians(c.tilt_max_deg))
+        self._thrust_z_min = 0.1 * self.mass_kg * self.gravity_m_s2
+        self._a_vel = 1.0 - math.exp(-1.0 / 5.0)  # derivative low-passes: 5 and 3 loop periods
+        self._a_rate = 1.0 - math.exp(-1.0 / 3.0)
+        self._a_ff = 1.0 - math.exp(-2.0 * math.pi * c.feedforward_cutoff_hz * self._dt_rate)
+        self._j = tuple(tuple(row) for row in self.inertia_kg_m2.tolist())
+        jd = self.inertia_kg_m2
+        self._j_diag = tuple(np.diag(jd).tolist()) if not np.any(jd - np.diag(np.diag(jd))) else None
+        self._mount = tuple(np.asarray(self.mount_position_body_m, dtype=float).reshape(3).tolist())
         self.reset()
 
     def reset(self) -> None:
         """Clear integrators, filters and the loop schedule (the next :meth:`update` runs every loop)."""
-        self._next = {k: -math.inf for k in self.period_s}
-        self._vel_int = np.zeros(3)
-        self._rate_int = np.zeros(3)
-        self._prev_vel: NDArray[np.float64] | None = None
-        self._prev_rates: NDArray[np.float64] | None = None
-        self._accel_est = np.zeros(3)
-        self._rate_dot_est = np.zeros(3)
-        self._ff_force = np.zeros(3)
-        self._ff_torque = np.zeros(3)
+        self._next_pos = self._next_att = self._next_rate = -math.inf
+        zero = (0.0, 0.0, 0.0)
+        self._vel_int = zero
+        self._rate_int = zero
+        self._prev_vel: tuple[float, ...] | None = None
+        self._prev_rates: tuple[float, ...] | None = None
+        self._accel_est = zero
+        self._rate_dot_est = zero
+        self._ff_force: tuple[float, ...] = zero
+        self._ff_torque: tuple[float, ...] = zero
         self._ff_init = False
-        self._vel_sp = np.zeros(3)
-        self._acc_sp = np.zeros(3)
-        self._att_sp = np.array([1.0, 0.0, 0.0, 0.0])
+        self._vel_sp: tuple[float, ...] = zero
+        self._acc_sp: tuple[float, ...] = zero
+        self._att_sp: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
         self._collective = 0.0
-        self._rates_sp = np.zeros(3)
-        self._torque = np.zeros(3)
-        self._ff_tau_com = np.zeros(3)
-        self._mix = self.mixer.mix(0.0, np.zeros(3))
+        self._rates_sp: tuple[float, ...] = zero
+        self._torque: tuple[float, ...] = zero
+        self._ff_tau_com: tuple[float, ...] = zero
+        self._thrust, self._rp_scale, self._yaw_scale, self._shift_n = self.mixer.mix_floats(0.0, 0.0, 0.0, 0.0)
 
     # ---- the three loops -------------------------------------------------------------------------
 
     def _position_loop(self, s: VehicleState, sp: Setpoint, dt: float) -> None:
-        c = self._c
-        vel_sp = self._kp_pos * (sp.position_world_m - s.position_world_m) + sp.velocity_world_m_s
-        h = math.hypot(vel_sp[0], vel_sp[1])
-        if h > c.velocity_max_xy_m_s:
-            vel_sp[:2] *= c.velocity_max_xy_m_s / h
-        vel_sp[2] = min(max(vel_sp[2], -c.velocity_max_z_m_s), c.velocity_max_z_m_s)
-        err = vel_sp - s.velocity_world_m_s
+        px, py, pz = _floats(s.position_world_m)
+        vx, vy, vz = _floats(s.velocity_world_m_s)
+        qx, qy, qz = _floats(sp.position_world_m)
+        fx, fy, fz = _floats(sp.velocity_world_m_s)
+        kxy, kz = self._kp_pos
+        ux = kxy * (qx - px) + fx
+        uy = kxy * (qy - py) + fy
+        uz = kz * (qz - pz) + fz
+        vmax_xy, vmax_z = self._vel_max
+        h = math.hypot(ux, uy)
+        if h > vmax_xy:
+            k = vmax_xy / h
+            ux *= k
+            uy *= k
+        uz = min(max(uz, -vmax_z), vmax_z)
+        ex, ey, ez = ux - vx, uy - vy, uz - vz
         # Derivative on the measurement (no kick on setpoint steps), low-passed at 5x the loop period.
-        if self._prev_vel is not None:
-            raw = (s.velocity_world_m_s - self._prev_vel) / dt
-            self._accel_est += (1.0 - math.exp(-1.0 / 5.0)) * (raw - self._accel_est)
-        self._prev_vel = s.velocity_world_m_s.copy()
-        acc = self._kp_vel * err + self._vel_int - self._kd_vel * self._accel_est + sp.accel_world_m_s2
-        h = math.hypot(acc[0], acc[1])
-        sat_xy = h > c.accel_max_xy_m_s2
+        dx, dy, dz = self._accel_est
+        prev = self._prev_vel
+        if prev is not None:
+            a = self._a_vel
+            dx += a * ((vx - prev[0]) / dt - dx)
+            dy += a * ((vy - prev[1]) / dt - dy)
+            dz += a * ((vz - prev[2]) / dt - dz)
+            self._accel_est = (dx, dy, dz)
+        self._prev_vel = (vx, vy, vz)
+        ix, iy, iz = self._vel_int
+        kpxy, kpz = self._kp_vel
+        kdxy, kdz = self._kd_vel
+        sx, sy, sz = _floats(sp.accel_world_m_s2)
+        ax = kpxy * ex + ix - kdxy * dx + sx
+        ay = kpxy * ey + iy - kdxy * dy + sy
+        az = kpz * ez + iz - kdz * dz + sz
+        amax = self._accel_max_xy
+        h = math.hypot(ax, ay)
+        sat_xy = h > amax
         if sat_xy:
-            acc[:2] *= c.accel_max_xy_m_s2 / h
+            k = amax / h
+            ax *= k
+            ay *= k
         # Integrate unless the output saturates (conditional integration, anti-windup).
-        grow = self._ki_vel * err * dt
+        kixy, kiz = self._ki_vel
         if sat_xy:
-            grow[:2] = 0.0
-        if self._mix.collective_shift_n != 0.0 and np.sign(grow[2]) == np.sign(self._mix.collective_shift_n) * -1.0:
-            grow[2] = 0.0
-        self._vel_int += grow
-        self._vel_int[:2] = np.clip(self._vel_int[:2], -c.accel_max_xy_m_s2, c.accel_max_xy_m_s2)
-        self._vel_int[2] = min(max(self._vel_int[2], -self.gravity_m_s2), self.gravity_m_s2)
-        self._vel_sp = vel_sp
-        self._acc_sp = acc
+            gx = gy = 0.0
+        else:
+            gx = kixy * ex * dt
+            gy = kixy * ey * dt
+        gz = kiz * ez * dt
+        shift = self._shift_n
+        if (shift > 0.0 and gz < 0.0) or (shift < 0.0 and gz > 0.0):  # the collective gave way against it
+            gz = 0.0
+        g = self.gravity_m_s2
+        self._vel_int = (min(max(ix + gx, -amax), amax), min(max(iy + gy, -amax), amax), min(max(iz + gz, -g), g))
+        self._vel_sp = (ux, uy, uz)
+        self._acc_sp = (ax, ay, az)
 
     def _attitude_loop(self, s: VehicleState, sp: Setpoint) -> None:
-        g = self.gravity_m_s2
+        m = self.mass_kg
+        ax, ay, az = self._acc_sp
         # Thrust vector the rotors must make, world frame.
-        thrust_w = self.mass_kg * (self._acc_sp + g * E_Z)
-        r = quat_to_matrix(s.quat_wxyz)
+        tx, ty, tz = m * ax, m * ay, m * (az + self.gravity_m_s2)
+        q = tuple(_floats(s.quat_wxyz))
+        r0, r1, r2 = quat_to_matrix_t(*q)
         if self.feedforward:
-            thrust_w = thrust_w - r @ self._ff_force
-        thrust_w[2] = max(thrust_w[2], 0.1 * self.mass_kg * g)
-        h = math.hypot(thrust_w[0], thrust_w[1])
-        if h > thrust_w[2] * self._tan_tilt_max:
-            thrust_w[:2] *= thrust_w[2] * self._tan_tilt_max / h
-        z_d = thrust_w / np.linalg.norm(thrust_w)
-        x_c = np.array([math.cos(sp.yaw_rad), math.sin(sp.yaw_rad), 0.0])
-        y_d = cross3(z_d, x_c)
-        y_d /= np.linalg.norm(y_d)
-        x_d = cross3(y_d, z_d)
-        q_d = matrix_to_quat(np.column_stack([x_d, y_d, z_d]))
+            f0, f1, f2 = self._ff_force
+            tx = tx - (r0[0] * f0 + r0[1] * f1 + r0[2] * f2)
+            ty = ty - (r1[0] * f0 + r1[1] * f1 + r1[2] * f2)
+            tz = tz - (r2[0] * f0 + r2[1] * f1 + r2[2] * f2)
+        tz = max(tz, self._thrust_z_min)
+        h = math.hypot(tx, ty)
+        lim = tz * self._tan_tilt_max
+        if h > lim:
+            k = lim / h
+            tx *= k
+            ty *= k
+        n = math.sqrt(tx * tx + ty * ty + tz * tz)
+        z0, z1, z2 = tx / n, ty / n, tz / n
+        yaw = sp.yaw_rad
+        y0, y1, y2 = cross3_t(z0, z1, z2, math.cos(yaw), math.sin(yaw), 0.0)
+        n = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+        y0, y1, y2 = y0 / n, y1 / n, y2 / n
+        q_d = columns_to_quat_t(cross3_t(y0, y1, y2, z0, z1, z2), (y0, y1, y2), (z0, z1, z2))
         self._att_sp = q_d
         # Collective: the thrust vector's component along the current body z axis.
-        self._collective = max(0.0, float(thrust_w @ r[:, 2]))
-        self._rates_sp = self._attitude_error_rates(s.quat_wxyz, q_d)
+        e_z = (r0[2], r1[2], r2[2])
+        self._collective = max(0.0, tx * e_z[0] + ty * e_z[1] + tz * e_z[2])
+        self._rates_sp = self._attitude_error_rates(q, q_d, e_z)
 
-    def _attitude_error_rates(self, q: NDArray[np.float64], q_d: NDArray[np.float64]) -> NDArray[np.float64]:
-        """PX4's attitude law: align the thrust axis first, then yaw with weight Kp_yaw / Kp_rp."""
-        e_z = quat_to_matrix(q)[:, 2]
-        e_z_d = quat_to_matrix(q_d)[:, 2]
-        q_red = quat_from_two_vectors(e_z, e_z_d)
+    def _attitude_error_rates(self, q: tuple[float, ...], q_d: tuple[float, ...], e_z: tuple[float, ...]) -> tuple[float, float, float]:
+        """PX4's attitude law: align the thrust axis first, then yaw with weight Kp_yaw / Kp_rp (``e_z``: body z of ``q``)."""
+        q_red = quat_from_two_vectors_t(e_z, quat_z_axis_t(*q_d))
         if abs(q_red[1]) > 1.0 - 1e-5 or abs(q_red[2]) > 1.0 - 1e-5:
             q_red = q_d  # a half turn: take the full setpoint
         else:
-            q_red = quat_multiply(q_red, q)
-        q_mix = quat_canonical(quat_multiply(quat_conjugate(q_red), q_d))
+            q_red = quat_multiply_t(q_red, q)
+        q_mix = quat_conj_multiply_canonical_t(q_red, q_d)
         w = min(1.0, max(-1.0, q_mix[0]))
         z = min(1.0, max(-1.0, q_mix[3]))
         yw = self._yaw_weight
-        q_d_mixed = quat_multiply(q_red, np.array([math.cos(yw * math.acos(w)), 0.0, 0.0, math.sin(yw * math.asin(z))]))
-        q_e = quat_canonical(quat_multiply(quat_conjugate(q), q_d_mixed))
-        rates = 2.0 * q_e[1:] * self._kp_att
-        return np.clip(rates, -self._rate_max, self._rate_max)
+        q_d_mixed = quat_multiply_t(q_red, (math.cos(yw * math.acos(w)), 0.0, 0.0, math.sin(yw * math.asin(z))))
+        _, ex, ey, ez = quat_conj_multiply_canonical_t(q, q_d_mixed)
+        k_rp, k_yaw = self._kp_att
+        m0, m1, m2 = self._rate_max
+        return (min(max(2.0 * ex * k_rp, -m0), m0), min(max(2.0 * ey * k_rp, -m1), m1), min(max(2.0 * ez * k_yaw, -m2), m2))
 
     def _rate_loop(self, s: VehicleState, dt: float) -> None:
-        c = self._c
-        w = s.rates_body_rad_s
-        err = self._rates_sp - w
-        if self._prev_rates is not None:
-            raw = (w - self._prev_rates) / dt
-            self._rate_dot_est += (1.0 - math.exp(-1.0 / 3.0)) * (raw - self._rate_dot_est)
-        self._prev_rates = w.copy()
-        alpha = self._kp_rate * err + self._rate_int - self._kd_rate * self._rate_dot_est
-        j = self.inertia_kg_m2
-        torque = j @ alpha + cross3(w, j @ w)
-        ff = np.zeros(3)
+        wx, wy, wz = _floats(s.rates_body_rad_s)
+        sx, sy, sz = self._rates_sp
+        ex, ey, ez = sx - wx, sy - wy, sz - wz
+        dx, dy, dz = self._rate_dot_est
+        prev = self._prev_rates
+        if prev is not None:
+            a = self._a_rate
+            dx += a * ((wx - prev[0]) / dt - dx)
+            dy += a * ((wy - prev[1]) / dt - dy)
+            dz += a * ((wz - prev[2]) / dt - dz)
+            self._rate_dot_est = (dx, dy, dz)
+        self._prev_rates = (wx, wy, wz)
+        ix, iy, iz = self._rate_int
+        kp_rp, kp_yaw = self._kp_rate
+        kd_rp, kd_yaw = self._kd_rate
+        a0 = kp_rp * ex + ix - kd_rp * dx
+        a1 = kp_rp * ey + iy - kd_rp * dy
+        a2 = kp_yaw * ez + iz - kd_yaw * dz
+        # torque = J alpha + w x (J w)
+        jd = self._j_diag
+        if jd is not None:
+            j0, j1, j2 = jd
+            h0, h1, h2 = j0 * wx, j1 * wy, j2 * wz
+            t0 = j0 * a0 + (wy * h2 - wz * h1)
+            t1 = j1 * a1 + (wz * h0 - wx * h2)
+            t2 = j2 * a2 + (wx * h1 - wy * h0)
+        else:
+            (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = self._j
+            h0, h1, h2 = j00 * wx + j01 * wy + j02 * wz, j10 * wx + j11 * wy + j12 * wz, j20 * wx + j21 * wy + j22 * wz
+            t0 = (j00 * a0 + j01 * a1 + j02 * a2) + (wy * h2 - wz * h1)
+            t1 = (j10 * a0 + j11 * a1 + j12 * a2) + (wz * h0 - wx * h2)
+            t2 = (j20 * a0 + j21 * a1 + j22 * a2) + (wx * h1 - wy * h0)
         if self.feedforward:
-            ff = self._ff_torque + cross3(self.mount_position_body_m, self._ff_force)
-            torque = torque - ff
-        mix = self.mixer.mix(self._collective, torque)
-        grow = self._ki_rate * err * dt
-        if mix.roll_pitch_scale < 1.0:
-            grow[:2] = 0.0
-        if mix.yaw_scale < 1.0:
-            grow[2] = 0.0
-        self._rate_int = np.clip(self._rate_int + grow, -c.rate_integral_max_rad_s2, c.rate_integral_max_rad_s2)
-        self._torque = torque
+            c0, c1, c2 = cross3_t(*self._mount, *self._ff_force)
+            tq0, tq1, tq2 = self._ff_torque
+            ff = (tq0 + c0, tq1 + c1, tq2 + c2)
+            t0, t1, t2 = t0 - ff[0], t1 - ff[1], t2 - ff[2]
+        else:
+            ff = (0.0, 0.0, 0.0)
+        thrust, rp_scale, yaw_scale, shift = self.mixer.mix_floats(self._collective, t0, t1, t2)
+        ki_rp, ki_yaw = self._ki_rate
+        gx = 0.0 if rp_scale < 1.0 else ki_rp * ex * dt
+        gy = 0.0 if rp_scale < 1.0 else ki_rp * ey * dt
+        gz = 0.0 if yaw_scale < 1.0 else ki_yaw * ez * dt
+        lim = self._rate_int_max
+        self._rate_int = (min(max(ix + gx, -lim), lim), min(max(iy + gy, -lim), lim), min(max(iz + gz, -lim), lim))
+        self._torque = (t0, t1, t2)
         self._ff_tau_com = ff
-        self._mix = mix
+        self._thrust, self._rp_scale, self._yaw_scale, self._shift_n = thrust, rp_scale, yaw_scale, shift
 
-    def _filter_feedforward(self, wrench: MountWrench, dt: float) -> None:
+    def _filter_feedforward(self, wrench: MountWrench | None) -> None:
+        if wrench is None:
+            f0 = f1 = f2 = t0 = t1 = t2 = 0.0
+        else:
+            f0, f1, f2 = _floats(wrench.force_body_n)
+            t0, t1, t2 = _floats(wrench.torque_body_nm)
         if not self._ff_init:
-            self._ff_force = wrench.force_body_n.astype(float).copy()
-            self._ff_torque = wrench.torque_body_nm.astype(float).copy()
+            self._ff_force = (float(f0), float(f1), float(f2))
+            self._ff_torque = (float(t0), float(t1), float(t2))
             self._ff_init = True
             return
-        a = 1.0 - math.exp(-2.0 * math.pi * self._c.feedforward_cutoff_hz * dt)
-        self._ff_force += a * (wrench.force_body_n - self._ff_force)
-        self._ff_torque += a * (wrench.torque_body_nm - self._ff_torque)
+        a = self._a_ff
+        g0, g1, g2 = self._ff_force
+        self._ff_force = (g0 + a * (f0 - g0), g1 + a * (f1 - g1), g2 + a * (f2 - g2))
+        g0, g1, g2 = self._ff_torque
+        self._ff_torque = (g0 + a * (t0 - g0), g1 + a * (t1 - g1), g2 + a * (t2 - g2))
 
     # ---- the public step -------------------------------------------------------------------------
 
-    def _due(self, loop: str, t: float) -> bool:
-        if t + self._tol_s >= self._next[loop]:
-            period = self.period_s[loop]
-            self._next[loop] = (math.floor((t + self._tol_s) / period) + 1) * period
-            return True
-        return False
+    def update_thrusts(self, state: VehicleState, setpoint: Setpoint, mount_wrench: MountWrench | None, t_s: float) -> tuple[float, ...]:
+        """:meth:`update` returning only the rotor thrust commands, N, one per rotor (a tuple of floats).
+
+        The same step, with the same effect on the controller's state; it only skips building the
+        :class:`ControlOutput` (use it where only the commands are needed, as in a simulation loop).
+        """
+        tt = t_s + self._tol_s
+        run_pos = tt >= self._next_pos
+        if run_pos:
+            p = self._dt_pos
+            self._next_pos = (math.floor(tt / p) + 1) * p
+        run_att = tt >= self._next_att
+        if run_att:
+            p = self._dt_att
+            self._next_att = (math.floor(tt / p) + 1) * p
+        run_rate = tt >= self._next_rate
+        if run_rate:
+            p = self._dt_rate
+            self._next_rate = (math.floor(tt / p) + 1) * p
+            self._filter_feedforward(mount_wrench)
+        if run_pos:
+            self._position_loop(state, setpoint, self._dt_pos)
+        if run_att:
+            self._attitude_loop(state, setpoint)
+        if run_rate:
+            self._rate_loop(state, self._dt_rate)
+        return self._thrust
 
     def update(self, state: VehicleState, setpoint: Setpoint, mount_wrench: MountWrench | None, t_s: float) -> ControlOutput:
         """Run the loops that are due at time ``t_s`` and return the rotor thrust commands.
@@ -353,26 +470,17 @@ class FlightController:
         Returns:
             The commands (``thrust_per_rotor_n``) and the loops' internals.
         """
-        run_pos, run_att, run_rate = self._due("position", t_s), self._due("attitude", t_s), self._due("rate", t_s)
-        if run_rate:
-            self._filter_feedforward(mount_wrench if mount_wrench is not None else MountWrench.zero(), self.period_s["rate"])
-        if run_pos:
-            self._position_loop(state, setpoint, self.period_s["position"])
-        if run_att:
-            self._attitude_loop(state, setpoint)
-        if run_rate:
-            self._rate_loop(state, self.period_s["rate"])
-        m = self._mix
+        thrust = self.update_thrusts(state, setpoint, mount_wrench, t_s)
         return ControlOutput(
-            thrust_per_rotor_n=m.thrust_per_rotor_n.copy(),
+            thrust_per_rotor_n=np.array(thrust),
             collective_thrust_n=self._collective,
-            torque_body_nm=self._torque.copy(),
-            accel_setpoint_world_m_s2=self._acc_sp.copy(),
-            velocity_setpoint_world_m_s=self._vel_sp.copy(),
-            attitude_setpoint_wxyz=self._att_sp.copy(),
-            rates_setpoint_body_rad_s=self._rates_sp.copy(),
-            feedforward_torque_body_nm=self._ff_tau_com.copy(),
-            mixer=m,
+            torque_body_nm=np.array(self._torque),
+            accel_setpoint_world_m_s2=np.array(self._acc_sp),
+            velocity_setpoint_world_m_s=np.array(self._vel_sp),
+            attitude_setpoint_wxyz=np.array(self._att_sp),
+            rates_setpoint_body_rad_s=np.array(self._rates_sp),
+            feedforward_torque_body_nm=np.array(self._ff_tau_com),
+            mixer=self.mixer.result(thrust, self._rp_scale, self._yaw_scale, self._shift_n),
         )
 
     def hover_thrust_per_rotor_n(self, carried_mass_kg: float = 0.0) -> float:

@@ -9,7 +9,8 @@ move to keep attitude):
    [0, max_thrust_n]; the thrust is what gives way first;
 3. yaw: added last, scaled down to what still fits without moving the collective.
 
-Pure numpy; the rotor geometry comes from :class:`~aerial_tapearm.vehicle.quadrotor.RotorSpec`.
+Pure Python (numpy for the set-up and the result, plain floats in the per-call allocation :meth:`QuadMixer.mix_floats`);
+the rotor geometry comes from :class:`~aerial_tapearm.vehicle.quadrotor.RotorSpec`.
 """
 
 from __future__ import annotations
@@ -65,6 +66,10 @@ class QuadMixer:
         self.max_thrust_n = float(max_thrust_n)
         # Direction that changes only the collective (equal thrust change that makes no torque).
         self._collective_dir = self.mixing[:, 0] / np.max(np.abs(self.mixing[:, 0]))
+        # The same numbers as plain floats, for :meth:`mix_floats` (numpy's per-call overhead dominates
+        # on 4-vectors): per rotor (mixing column 0, 1, 2, 3, collective direction).
+        self._rows = tuple(zip(*(self.mixing[:, k].tolist() for k in range(4)), self._collective_dir.tolist()))
+        self._dir_sum = float(np.sum(self._collective_dir))
 
     @classmethod
     def from_rotor_spec(cls, rotor: object) -> "QuadMixer":
@@ -85,39 +90,58 @@ class QuadMixer:
         Returns:
             The rotor thrusts and what they achieve.
         """
-        tau = np.asarray(torque_body_nm, dtype=float)
-        fmax = self.max_thrust_n
-        f_rp = self.mixing[:, 1] * tau[0] + self.mixing[:, 2] * tau[1]
-        f_yaw = self.mixing[:, 3] * tau[2]
-        f_col = self.mixing[:, 0] * collective_thrust_n
-        d = self._collective_dir
+        tx, ty, tz = np.asarray(torque_body_nm, dtype=float).reshape(3).tolist()
+        return self.result(*self.mix_floats(float(collective_thrust_n), tx, ty, tz))
 
-        # 1. Roll/pitch alone must fit in the range of the rotors.
-        rp_scale = 1.0
-        spread = float(np.max(f_rp / d) - np.min(f_rp / d))
-        if spread > fmax:
-            rp_scale = fmax / spread
-            f_rp = f_rp * rp_scale
-        # 2. Shift the collective (along d) the least that brings every rotor into [0, fmax].
-        f = f_rp + f_col
-        lo = float(np.max(-f / d))  # smallest shift keeping f >= 0
-        hi = float(np.min((fmax - f) / d))  # largest shift keeping f <= fmax
-        shift = min(max(0.0, lo), hi) if lo <= hi else lo
-        f = f + shift * d
-        # 3. Yaw: the largest fraction in [0, 1] that fits without moving the collective.
-        yaw_scale = 1.0
-        for fi, yi in zip(f, f_yaw):
-            if yi > 0.0 and fi + yi > fmax:
-                yaw_scale = min(yaw_scale, max(0.0, (fmax - fi) / yi))
-            elif yi < 0.0 and fi + yi < 0.0:
-                yaw_scale = min(yaw_scale, max(0.0, -fi / yi))
-        f = np.clip(f + yaw_scale * f_yaw, 0.0, fmax)
+    def result(self, thrust_per_rotor_n: tuple[float, ...], roll_pitch_scale: float, yaw_scale: float, collective_shift_n: float) -> MixerResult:
+        """The :class:`MixerResult` of an allocation made by :meth:`mix_floats` (the wrench achieved included)."""
+        f = np.array(thrust_per_rotor_n)
         w = self.wrench(f)
         return MixerResult(
             thrust_per_rotor_n=f,
             collective_thrust_n=float(w[0]),
             torque_body_nm=w[1:].copy(),
-            roll_pitch_scale=rp_scale,
+            roll_pitch_scale=roll_pitch_scale,
             yaw_scale=yaw_scale,
-            collective_shift_n=float(shift * np.sum(d)) if abs(shift) > 1e-12 else 0.0,
+            collective_shift_n=collective_shift_n,
         )
+
+    def mix_floats(self, collective_thrust_n: float, tx: float, ty: float, tz: float) -> tuple[tuple[float, ...], float, float, float]:
+        """:meth:`mix` on plain floats, without building the result (the controller's hot path).
+
+        Args:
+            collective_thrust_n: Desired total thrust, N.
+            tx, ty, tz: Desired torque about the COM, body frame, N m.
+
+        Returns:
+            (thrust per rotor N, roll/pitch scale, yaw scale, collective shift N), as in :class:`MixerResult`.
+        """
+        fmax = self.max_thrust_n
+        rows = self._rows
+        # f_rp = mixing[:, 1] tau_x + mixing[:, 2] tau_y, and its spread along the collective direction d.
+        f_rp = [m1 * tx + m2 * ty for _, m1, m2, _, _ in rows]
+        # 1. Roll/pitch alone must fit in the range of the rotors.
+        rp_scale = 1.0
+        r = [fi / row[4] for fi, row in zip(f_rp, rows)]
+        spread = max(r) - min(r)
+        if spread > fmax:
+            rp_scale = fmax / spread
+            f_rp = [fi * rp_scale for fi in f_rp]
+        # 2. Shift the collective (along d) the least that brings every rotor into [0, fmax].
+        f = [fi + row[0] * collective_thrust_n for fi, row in zip(f_rp, rows)]
+        lo = max([-fi / row[4] for fi, row in zip(f, rows)])  # smallest shift keeping f >= 0
+        hi = min([(fmax - fi) / row[4] for fi, row in zip(f, rows)])  # largest shift keeping f <= fmax
+        shift = min(max(0.0, lo), hi) if lo <= hi else lo
+        # 3. Yaw: the largest fraction in [0, 1] that fits without moving the collective.
+        yaw_scale = 1.0
+        out = []
+        for fi, row in zip(f, rows):
+            fi = fi + shift * row[4]
+            yi = row[3] * tz
+            if yi > 0.0 and fi + yi > fmax:
+                yaw_scale = min(yaw_scale, max(0.0, (fmax - fi) / yi))
+            elif yi < 0.0 and fi + yi < 0.0:
+                yaw_scale = min(yaw_scale, max(0.0, -fi / yi))
+            out.append((fi, yi))
+        thrust = tuple([min(max(fi + yaw_scale * yi, 0.0), fmax) for fi, yi in out])
+        return thrust, rp_scale, yaw_scale, (shift * self._dir_sum if abs(shift) > 1e-12 else 0.0)

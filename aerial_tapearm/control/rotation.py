@@ -2,6 +2,11 @@
 
 A quaternion ``q`` here is the orientation of the body in the world: it maps body vectors to world
 vectors, ``v_world = R(q) @ v_body`` (MuJoCo's ``qpos`` convention for a free joint). Pure numpy.
+
+The ``*_t`` functions at the end are plain-float versions of the same operations (tuples of Python
+floats in and out, no numpy) for the flight controller's hot path, where numpy's per-call overhead on
+3- and 4-vectors dominates; they compute the same formulas, so they agree with the numpy versions to
+rounding (the order of a few sums may differ by an ulp).
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ def cross3(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
 def quat_normalize(q: ArrayLike) -> NDArray[np.float64]:
     """Unit quaternion (w, x, y, z), shape (4,)."""
     q = np.array(q, dtype=float)
+    if q.ndim == 1:
+        return q / math.sqrt(q.dot(q))  # what np.linalg.norm computes for a vector, without its overhead
     return q / np.linalg.norm(q)
 
 
@@ -108,3 +115,101 @@ def yaw_rad(q: ArrayLike) -> float:
     """Heading of the body x axis projected on the world x-y plane, rad (about world +z)."""
     r = quat_to_matrix(q)
     return math.atan2(r[1, 0], r[0, 0])
+
+
+# ---- plain-float versions (tuples of floats), for the controller's hot path ------------------------
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+
+def cross3_t(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> Vec3:
+    """Cross product (a0, a1, a2) x (b0, b1, b2), as :func:`cross3`."""
+    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+
+
+def quat_normalize_t(w: float, x: float, y: float, z: float) -> Quat:
+    """Unit quaternion, as :func:`quat_normalize`."""
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    return (w / n, x / n, y / n, z / n)
+
+
+def quat_multiply_t(a: Quat, b: Quat) -> Quat:
+    """Hamilton product a * b, as :func:`quat_multiply`."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def quat_conj_multiply_canonical_t(a: Quat, b: Quat) -> Quat:
+    """``quat_canonical(quat_multiply(quat_conjugate(a), b))`` in one step."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    w = aw * bw + ax * bx + ay * by + az * bz
+    x = aw * bx - ax * bw - ay * bz + az * by
+    y = aw * by + ax * bz - ay * bw - az * bx
+    z = aw * bz - ax * by + ay * bx - az * bw
+    return (-w, -x, -y, -z) if w < 0.0 else (w, x, y, z)
+
+
+def quat_z_axis_t(w: float, x: float, y: float, z: float) -> Vec3:
+    """Third column of :func:`quat_to_matrix` (the body z axis in the world), normalizing the quaternion first."""
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
+
+
+def quat_to_matrix_t(w: float, x: float, y: float, z: float) -> tuple[Vec3, Vec3, Vec3]:
+    """Rows of :func:`quat_to_matrix`, normalizing the quaternion first."""
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+
+
+def columns_to_quat_t(x: Vec3, y: Vec3, z: Vec3) -> Quat:
+    """:func:`matrix_to_quat` of the matrix with columns x, y, z (unit, w >= 0)."""
+    m00, m10, m20 = x
+    m01, m11, m21 = y
+    m02, m12, m22 = z
+    tr = m00 + m11 + m22
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = (0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s)
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = ((m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s)
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        q = ((m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s)
+    w, qx, qy, qz = quat_normalize_t(*q)
+    return (-w, -qx, -qy, -qz) if w < 0.0 else (w, qx, qy, qz)
+
+
+def quat_from_two_vectors_t(u: Vec3, v: Vec3) -> Quat:
+    """Shortest rotation taking direction u to direction v, as :func:`quat_from_two_vectors`."""
+    u0, u1, u2 = u
+    v0, v1, v2 = v
+    n = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    u0, u1, u2 = u0 / n, u1 / n, u2 / n
+    n = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    v0, v1, v2 = v0 / n, v1 / n, v2 / n
+    c = u0 * v0 + u1 * v1 + u2 * v2
+    if c < -1.0 + 1e-9:
+        a = cross3_t(u0, u1, u2, 1.0, 0.0, 0.0)
+        if math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) < 1e-6:
+            a = cross3_t(u0, u1, u2, 0.0, 1.0, 0.0)
+        n = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+        return (0.0, a[0] / n, a[1] / n, a[2] / n)
+    return quat_normalize_t(1.0 + c, u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0)

@@ -1,1 +1,1 @@
-"""Recording a run: MCAP time series (opens in Foxglove) and PNG plots."""
+"""Recording: MCAP time series (opens in Foxglove)."""

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -22,8 +21,8 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from aerial_tapearm.arm.driver import ArmDriver, ArmState, DriverConfig
-from aerial_tapearm.errors import TapeArmError
+from aerial_tapearm.arm.driver import ArmDriver, ArmState
+from aerial_tapearm.errors import SpecError, TapeArmError
 from aerial_tapearm.scenario.checks import CheckResult, RunRecord, evaluate_checks
 from aerial_tapearm.scenario.spec import ScenarioSpec, load_scenario
 from aerial_tapearm.scenario.steps import STEPS, Outcome, Step
@@ -251,10 +250,7 @@ def run_scenario(
     steps: list[Step] = [STEPS[s.action](s.params) for s in spec.steps]
     for st, s in zip(steps, spec.steps):
         if st.needs_vehicle and not sim.has_vehicle:
-            raise_spec = f"step {s.action!r} needs a flying vehicle; {spec.vehicle!r} is a test stand"
-            from aerial_tapearm.errors import SpecError
-
-            raise SpecError(spec.path, f"steps[{s.index}].action", raise_spec)
+            raise SpecError(spec.path, f"steps[{s.index}].action", f"step {s.action!r} needs a flying vehicle; {spec.vehicle!r} is a test stand")
     ctx = _Context(sim, driver)
     rec = _Recorder(sim, out / "log.mcap" if out is not None else None)
     renderer = sim.video_writer(out / "video.mp4") if (video and out is not None) else None
@@ -341,7 +337,7 @@ def run_scenario(
     if out is not None:
         artifacts: dict[str, Any] = {"log": "log.mcap"}
         if plots and arrays["t_s"].size:
-            from aerial_tapearm.log.plots import plot_run
+            from aerial_tapearm.scenario.plots import plot_run
 
             artifacts["plots"] = [p.name for p in plot_run(record, out, spec.name)]
         if renderer is not None:
@@ -398,6 +394,3 @@ def run_all(out_root: str | Path, **kwargs: Any) -> list[RunResult]:
         results.append(run_scenario(spec, Path(out_root) / spec.name, **kwargs))
     return results
 
-
-def _stderr() -> TextIO:
-    return sys.stderr
