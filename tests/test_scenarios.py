@@ -133,3 +133,42 @@ def test_flight_step_on_test_stand_is_a_user_error(tmp_path: Path) -> None:
     p = _write(tmp_path, SHORT.replace('action = "reach"\nx_m = 0.1\ny_m = 0.5', 'action = "take_off"\naltitude_m = 2.0'))
     with pytest.raises(SpecError, match="needs a flying vehicle"):
         run_scenario(p, None)
+
+
+HOVER = """
+schema = "tapearm.scenario/1"
+name = "hover_gusts"
+vehicle = "x500_tapearm"
+seed = 7
+
+[world]
+gust_intensity_m_s = GUST
+
+[[steps]]
+action = "take_off"
+altitude_m = 2.0
+timeout_s = 15
+
+[[steps]]
+action = "hover"
+duration_s = 4.0
+
+[[steps]]
+action = "bend"
+theta_deg = 0.0
+timeout_s = 5
+
+[[steps]]
+action = "hover"
+duration_s = 6.0
+"""
+
+
+def test_gusts_push_the_vehicle_and_are_seeded(tmp_path: Path) -> None:
+    """Dryden gusts of 1.5 m/s RMS move the hovering vehicle measurably more than still air (at least
+    3x the still-air error), and the same seed reproduces the run."""
+    calm = run_scenario(_write(tmp_path, HOVER.replace("GUST", "0.0"), "calm.toml"), None, plots=False).summary
+    gusty = run_scenario(_write(tmp_path, HOVER.replace("GUST", "1.5"), "gusty.toml"), None, plots=False).summary
+    again = run_scenario(_write(tmp_path, HOVER.replace("GUST", "1.5"), "gusty.toml"), None, plots=False).summary
+    assert gusty["metrics"]["max_position_error_m"] > 3.0 * calm["metrics"]["max_position_error_m"]
+    assert again["metrics"] == gusty["metrics"]
