@@ -114,3 +114,17 @@ def test_installed_script_runs_as_subprocess() -> None:
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
     helped = subprocess.run([exe, "ik", "--help"], capture_output=True, text=True, timeout=60)
     assert helped.returncode == 0 and "--family" in helped.stdout
+
+
+def test_model_writes_mjcf_that_compiles(capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import mujoco
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    for vehicle in ("test_stand", "x500_tapearm"):
+        out = tmp_path / f"{vehicle}.xml"
+        d = run_json(capsys, "model", "--vehicle", vehicle, "--out", str(out), "--view")
+        assert d["mjcf_path"] == str(out) and "no display" in d["viewer"]
+        model = mujoco.MjModel.from_xml_path(str(out))
+        assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "pinch") >= 0
+    assert main(["model", "--vehicle", "no_such_vehicle", "--out", str(tmp_path / "x.xml")]) == 2
