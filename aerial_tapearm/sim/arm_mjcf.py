@@ -36,6 +36,8 @@ from aerial_tapearm.arm.kinematics import cable_lengths_exact
 from aerial_tapearm.arm.spec import ArmSpec
 from aerial_tapearm.arm.tape import pair_ei_nm2, pair_linear_density_kg_m, pinched_joint_stiffness_nm_rad, subtended_angle_rad
 from aerial_tapearm.errors import SpecError
+from aerial_tapearm.sim.mjcf_text import mjcf_number as _f
+from aerial_tapearm.sim.mjcf_text import mjcf_vector as _v
 
 # Names of the custom numerics the model carries, so a physics wrapper needs only the model and the spec.
 NUMERIC_L1_REF = "tapearm_l1_ref_m"
@@ -57,13 +59,6 @@ SITE_RGBA = "0.9 0.2 0.2 1"
 CABLE_RGBA = "0.1 0.3 0.9 1"
 
 
-def _f(x: float) -> str:
-    """A number as MJCF text, with full precision."""
-    return repr(float(x))
-
-
-def _v(*xs: float) -> str:
-    return " ".join(_f(x) for x in xs)
 
 
 @dataclass(frozen=True)

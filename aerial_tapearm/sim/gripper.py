@@ -32,6 +32,8 @@ from numpy.typing import NDArray
 
 from aerial_tapearm.arm.spec import ArmSpec
 from aerial_tapearm.errors import SpecError
+from aerial_tapearm.sim.mjcf_text import mjcf_number as _f
+from aerial_tapearm.sim.mjcf_text import mjcf_vector as _v
 
 Array = NDArray[np.float64]
 
@@ -71,12 +73,6 @@ ACTUATOR = "gripper"
 GRASP_SITE = "grasp_point"
 
 
-def _f(x: float) -> str:
-    return repr(float(x))
-
-
-def _v(*xs: float) -> str:
-    return " ".join(_f(x) for x in xs)
 
 
 def tool_length_m(spec: ArmSpec) -> float:

@@ -24,6 +24,8 @@ from numpy.typing import NDArray
 from aerial_tapearm.arm.spec import GripperSpec
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.sim.gripper import FINGER_THICKNESS_M, GripperPhysics, contacting_geoms
+from aerial_tapearm.sim.mjcf_text import mjcf_number as _f
+from aerial_tapearm.sim.mjcf_text import mjcf_vector as _v
 
 Array = NDArray[np.float64]
 
@@ -32,12 +34,6 @@ KNOB_RGBA = "0.95 0.8 0.2 1"
 SHELF_RGBA = "0.55 0.45 0.35 1"
 
 
-def _f(x: float) -> str:
-    return repr(float(x))
-
-
-def _v(*xs: float) -> str:
-    return " ".join(_f(x) for x in xs)
 
 
 @dataclass(frozen=True)

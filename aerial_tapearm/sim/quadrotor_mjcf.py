@@ -26,6 +26,8 @@ import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
+from aerial_tapearm.sim.mjcf_text import mjcf_number as _f
+from aerial_tapearm.sim.mjcf_text import mjcf_vector as _v
 from aerial_tapearm.vehicle.quadrotor import ROTOR_COUNT, QuadrotorSpec, landed_com_height_m
 
 # MuJoCo Menagerie group convention: 2 visual, 3 collision.
@@ -48,12 +50,6 @@ ROTOR_NAMES = tuple(f"rotor_{i}" for i in range(ROTOR_COUNT))
 IMU_SENSORS = ("imu_accel", "imu_gyro", "imu_quat", "imu_pos", "imu_linvel")
 
 
-def _f(x: float) -> str:
-    return repr(float(x))
-
-
-def _v(*xs: float) -> str:
-    return " ".join(_f(x) for x in xs)
 
 
 def _visual(parent: ET.Element, attrs: dict[str, str]) -> ET.Element:

@@ -11,6 +11,8 @@ from aerial_tapearm.arm.spec import ArmSpec
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.sim.arm_mjcf import ArmMjcf, arm_mjcf
 from aerial_tapearm.sim.gripper import gripper_mjcf
+from aerial_tapearm.sim.mjcf_text import mjcf_number as _f
+from aerial_tapearm.sim.mjcf_text import mjcf_vector as _v
 from aerial_tapearm.sim.props import PayloadGeometry, payload_mjcf
 from aerial_tapearm.vehicle.spec import TestStand, VehicleSpec, load_vehicle_spec
 
@@ -18,12 +20,6 @@ GROUND_RGBA = "0.35 0.4 0.45 1"
 STAND_RGBA = "0.4 0.4 0.4 1"
 
 
-def _f(x: float) -> str:
-    return repr(float(x))
-
-
-def _v(*xs: float) -> str:
-    return " ".join(_f(x) for x in xs)
 
 
 def mount_quat_wxyz(arm_pitch_rad: float) -> tuple[float, float, float, float]:
