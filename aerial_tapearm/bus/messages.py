@@ -1,0 +1,591 @@
+"""ROS 2 CDR messages of the bus: encode, decode and check them, and convert them to and from the project's dataclasses.
+
+Standard types come from rosbags' ROS 2 Humble type store (the types used here, JointState, WrenchStamped,
+Odometry, Clock, Header, Time, have the same definition and the same CDR bytes in Jazzy). The project's
+own types (``tapearm_msgs/msg/*``) are registered from the ``.msg`` files shipped inside the package
+(``aerial_tapearm/bus/ros2/tapearm_msgs/msg``, a ROS 2 package a ROS 2 user can build), found through
+``importlib.resources`` so an installed wheel has them too.
+
+Every payload that cannot be decoded as what its key carries raises :class:`~aerial_tapearm.bus.BusMessageError`
+naming the key and the reason: truncated, trailing bytes, a bad encapsulation or enumeration
+(``malformed``), another type (``wrong_type``: an encoding schema that names another type, or joint
+names and frames that are not this key's) or a NaN or infinity anywhere (``non_finite``). Encoding
+refuses non-finite values the same way, so nothing non-finite is ever published.
+
+Frames and units: simulation time as ``builtin_interfaces/Time``; world ENU-like (z up, frame
+``world``); vehicle body FLU (frame ``base_link``); the mount wrench in body axes at the arm's mount
+point (frame ``arm_mount``); arm quantities in the arm plane (frame ``arm_plane``, see ``frames.py``).
+ROS quaternions are (x, y, z, w); the project's are (w, x, y, z): the reorder happens only here, at the
+bus boundary.
+
+Layering: this module imports the arm's and the flight controller's dataclasses (numpy only), never
+MuJoCo or Zenoh.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import resources
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+
+from aerial_tapearm.arm.backend import ActuatorCommand, ArmMeasurement
+from aerial_tapearm.arm.driver import ArmState, Gripper, Mode
+from aerial_tapearm.bus import BusMessageError, keys
+from aerial_tapearm.control.flight import MountWrench, Setpoint, VehicleState
+from aerial_tapearm.control.rotation import quat_normalize, quat_to_matrix
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
+
+    from aerial_tapearm.arm.driver import ArmDriver
+
+STORE = Stores.ROS2_HUMBLE
+PROJECT_PACKAGE = "tapearm_msgs"
+
+JOINT_NAMES = ("l1", "l2", "theta", "gripper")  # m, m, rad, closure (0 open, 1 closed)
+JOINT_STATES_FRAME = "arm_plane"
+WORLD_FRAME = "world"
+BODY_FRAME = "base_link"
+MOUNT_FRAME = "arm_mount"
+ARM_PLANE_FRAME = "arm_plane"
+
+_MODES = {m: i for i, m in enumerate((Mode.IDLE, Mode.HOLD, Mode.MOVE, Mode.RATE))}
+_GRIPPERS = {g: i for i, g in enumerate((Gripper.OPEN, Gripper.CLOSED, Gripper.HOLDING))}
+COMMAND_MODES = ("joint", "task", "rates", "grab", "release", "stow", "hold", "keepalive")
+
+
+# ----------------------------------------------------------------------------- the type store
+def project_msg_files() -> dict[str, str]:
+    """The project's message definitions, ``{"tapearm_msgs/msg/ArmCommand": text, ...}``, from the package data."""
+    folder = resources.files("aerial_tapearm.bus").joinpath("ros2", PROJECT_PACKAGE, "msg")
+    out: dict[str, str] = {}
+    for entry in sorted(folder.iterdir(), key=lambda e: e.name):
+        if entry.name.endswith(".msg"):
+            out[f"{PROJECT_PACKAGE}/msg/{entry.name[:-4]}"] = entry.read_text(encoding="utf-8")
+    return out
+
+
+@functools.cache
+def typestore() -> Typestore:
+    """The rosbags type store: ROS 2 Humble's standard types plus the project's (built once)."""
+    store = get_typestore(STORE)
+    types: dict[str, Any] = {}
+    for name, text in project_msg_files().items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+def msg_class(msgtype: str) -> Any:
+    """The message class of a type, e.g. ``msg_class("sensor_msgs/msg/JointState")``."""
+    try:
+        return typestore().types[msgtype]
+    except KeyError:
+        raise BusMessageError(msgtype, "unknown message type", "wrong_type") from None
+
+
+def msgtype_of(key_or_type: str) -> str:
+    """The message type a key, a topic name (``arm/wrench``) or a type name stands for."""
+    if "/msg/" in key_or_type:
+        return key_or_type
+    if key_or_type.startswith(keys.PREFIX + "/"):
+        return keys.parse(key_or_type).topic.msgtype
+    if key_or_type in keys.TOPICS:
+        return keys.TOPICS[key_or_type].msgtype
+    raise BusMessageError(key_or_type, "neither a key, a topic nor a message type", "wrong_type")
+
+
+def encoding_schema(msgtype: str) -> str:
+    """The Zenoh encoding publishers set: ``application/cdr`` with the ROS 2 type as its schema."""
+    return f"application/cdr;{msgtype}"
+
+
+# ----------------------------------------------------------------------------- encode / decode
+def _non_finite_path(value: Any, path: str) -> str | None:
+    """The dotted path of the first non-finite float in a message, or None."""
+    if isinstance(value, float):
+        return None if math.isfinite(value) else path
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind == "f" and not np.all(np.isfinite(value)):
+            return f"{path}[{int(np.flatnonzero(~np.isfinite(value))[0])}]"
+        return None
+    if isinstance(value, list):
+        for i, item in enumerate(value):
+            found = _non_finite_path(item, f"{path}[{i}]")
+            if found:
+                return found
+        return None
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        for f in dataclasses.fields(value):
+            if f.name.startswith("__"):
+                continue
+            found = _non_finite_path(getattr(value, f.name), f"{path}.{f.name}" if path else f.name)
+            if found:
+                return found
+    return None
+
+
+def encode(key_or_type: str, msg: Any) -> bytes:
+    """Serialize a message as ROS 2 CDR (little endian, with its 4-byte encapsulation header).
+
+    Args:
+        key_or_type: The key it is published on, its topic name, or its message type.
+        msg: A message object of that type (from :func:`msg_class` or a ``*_to_msg`` helper).
+
+    Raises:
+        BusMessageError: The message is not of the key's type, holds a non-finite float, or does not serialize.
+    """
+    msgtype = msgtype_of(key_or_type)
+    got = getattr(msg, "__msgtype__", type(msg).__name__)
+    if got != msgtype:
+        raise BusMessageError(key_or_type, f"message is {got}, the key carries {msgtype}", "wrong_type")
+    bad = _non_finite_path(msg, "")
+    if bad:
+        raise BusMessageError(key_or_type, f"{bad} is not finite", "non_finite")
+    try:
+        return bytes(typestore().serialize_cdr(msg, msgtype))
+    except Exception as exc:  # rosbags raises several types for out-of-range fields
+        raise BusMessageError(key_or_type, f"cannot serialize {msgtype}: {exc}") from None
+
+
+def decode(key_or_type: str, payload: bytes | bytearray | memoryview, schema: str | None = None) -> Any:
+    """Deserialize and check a CDR payload.
+
+    Args:
+        key_or_type: The key it arrived on (or its topic name, or a message type).
+        payload: The bytes.
+        schema: The sample's encoding schema when it has one (a ROS 2 type name); another type than the
+            key's is refused. Samples without one (e.g. from zenoh-bridge-ros2dds) are checked by content.
+
+    Returns:
+        The message object (attributes as in the ROS 2 definition).
+
+    Raises:
+        BusMessageError: Malformed, of the wrong type, or holding a non-finite float; the message names
+            the key and the reason.
+    """
+    msgtype = msgtype_of(key_or_type)
+    if schema and schema != msgtype:
+        raise BusMessageError(key_or_type, f"payload is {schema}, the key carries {msgtype}", "wrong_type")
+    try:
+        msg = typestore().deserialize_cdr(bytes(payload), msgtype)
+    except Exception as exc:  # SerdeError, struct.error, UnicodeDecodeError, ...
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise BusMessageError(key_or_type, f"cannot decode {len(payload)} bytes as {msgtype}: {reason}") from None
+    bad = _non_finite_path(msg, "")
+    if bad:
+        raise BusMessageError(key_or_type, f"{bad} is not finite", "non_finite")
+    check = _CHECKS.get(msgtype)
+    if check is not None:
+        problem = check(msg)
+        if problem:
+            kind, reason = problem
+            raise BusMessageError(key_or_type, reason, kind)
+    return msg
+
+
+def _check_joint_states(m: Any) -> tuple[str, str] | None:
+    if tuple(m.name) != JOINT_NAMES:
+        return "wrong_type", f"joint names {list(m.name)}, expected {list(JOINT_NAMES)}"
+    n = len(JOINT_NAMES)
+    if len(m.position) != n or len(m.velocity) not in (0, n) or len(m.effort) not in (0, n):
+        return "malformed", f"{len(m.position)} positions, {len(m.velocity)} velocities, {len(m.effort)} efforts for {n} joints"
+    return None
+
+
+def _frame_check(expected: str) -> Callable[[Any], tuple[str, str] | None]:
+    def check(m: Any) -> tuple[str, str] | None:
+        if m.header.frame_id != expected:
+            return "wrong_type", f"frame_id {m.header.frame_id!r}, expected {expected!r}"
+        return None
+
+    return check
+
+
+def _check_odometry(m: Any) -> tuple[str, str] | None:
+    if m.header.frame_id != WORLD_FRAME or m.child_frame_id != BODY_FRAME:
+        return "wrong_type", f"frames {m.header.frame_id!r} -> {m.child_frame_id!r}, expected {WORLD_FRAME!r} -> {BODY_FRAME!r}"
+    q = m.pose.pose.orientation
+    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+    if abs(norm - 1.0) > 1e-3:
+        return "malformed", f"orientation quaternion has norm {norm:.6g}, expected 1"
+    return None
+
+
+def _enum_check(field_name: str, count: int, then: Callable[[Any], tuple[str, str] | None] | None = None) -> Callable[[Any], tuple[str, str] | None]:
+    def check(m: Any) -> tuple[str, str] | None:
+        value = getattr(m, field_name)
+        if not 0 <= value < count:
+            return "malformed", f"{field_name} = {value} is not one of 0..{count - 1}"
+        return then(m) if then else None
+
+    return check
+
+
+def _check_node_status(m: Any) -> tuple[str, str] | None:
+    n = len(m.keys)
+    lens = [len(getattr(m, f)) for f in ("received", "accepted", "malformed", "wrong_type", "non_finite", "callback_errors")]
+    if any(k != n for k in lens):
+        return "malformed", f"{n} keys but counter arrays of lengths {lens}"
+    return None
+
+
+def _check_arm_status(m: Any) -> tuple[str, str] | None:
+    if not 0 <= m.gripper < len(_GRIPPERS):
+        return "malformed", f"gripper = {m.gripper} is not one of 0..{len(_GRIPPERS) - 1}"
+    return None
+
+
+_CHECKS: dict[str, Callable[[Any], tuple[str, str] | None]] = {
+    "sensor_msgs/msg/JointState": _check_joint_states,
+    "geometry_msgs/msg/WrenchStamped": _frame_check(MOUNT_FRAME),
+    "nav_msgs/msg/Odometry": _check_odometry,
+    "tapearm_msgs/msg/ArmCommand": _enum_check("mode", len(COMMAND_MODES)),
+    "tapearm_msgs/msg/ArmStatus": _enum_check("mode", len(_MODES), _check_arm_status),
+    "tapearm_msgs/msg/SimTick": _enum_check("mode", 2),
+    "tapearm_msgs/msg/VehicleSetpoint": _frame_check(WORLD_FRAME),
+    "tapearm_msgs/msg/NodeStatus": _check_node_status,
+}
+
+
+# ----------------------------------------------------------------------------- time and headers
+def to_time(t_s: float) -> Any:
+    """Seconds to ``builtin_interfaces/Time`` (sec, nanosec), rounded to the nanosecond."""
+    if not math.isfinite(t_s):
+        raise BusMessageError("builtin_interfaces/msg/Time", f"time {t_s} is not finite", "non_finite")
+    total_ns = round(t_s * 1e9)
+    sec, nanosec = divmod(total_ns, 1_000_000_000)
+    return msg_class("builtin_interfaces/msg/Time")(sec=int(sec), nanosec=int(nanosec))
+
+
+def from_time(stamp: Any) -> float:
+    """``builtin_interfaces/Time`` to seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def header(t_s: float, frame_id: str = "") -> Any:
+    """A ``std_msgs/Header`` at time ``t_s`` in frame ``frame_id``."""
+    return msg_class("std_msgs/msg/Header")(stamp=to_time(t_s), frame_id=frame_id)
+
+
+def _vec3(cls: str, v: ArrayLike) -> Any:
+    x, y, z = (float(c) for c in np.asarray(v, dtype=float).reshape(3))
+    return msg_class(cls)(x=x, y=y, z=z)
+
+
+def _arr(v: Any) -> np.ndarray:
+    return np.array([v.x, v.y, v.z], dtype=float)
+
+
+# ----------------------------------------------------------------------------- arm
+def joint_states_msg(t_s: float, l1_m: float, l2_m: float, theta_rad: float, gripper_closure: float,
+                     l1_rate_m_s: float = 0.0, l2_rate_m_s: float = 0.0, theta_rate_rad_s: float = 0.0) -> Any:
+    """``sensor_msgs/JointState`` of the arm: joints l1, l2 (m), theta (rad) and the gripper.
+
+    Args:
+        t_s: Measurement time, s.
+        l1_m, l2_m, theta_rad: The configuration.
+        gripper_closure: 0 open ... 1 closed (no unit).
+        l1_rate_m_s, l2_rate_m_s, theta_rate_rad_s: Rates (the gripper's is 0).
+    """
+    return msg_class("sensor_msgs/msg/JointState")(
+        header=header(t_s, JOINT_STATES_FRAME),
+        name=list(JOINT_NAMES),
+        position=np.array([l1_m, l2_m, theta_rad, gripper_closure], dtype=float),
+        velocity=np.array([l1_rate_m_s, l2_rate_m_s, theta_rate_rad_s, 0.0], dtype=float),
+        effort=np.zeros(0, dtype=float),
+    )
+
+
+def encode_joint_states(t_s: float, l1_m: float, l2_m: float, theta_rad: float, gripper_closure: float,
+                        l1_rate_m_s: float = 0.0, l2_rate_m_s: float = 0.0, theta_rate_rad_s: float = 0.0) -> bytes:
+    """CDR bytes of :func:`joint_states_msg` (the payload of ``arm/joint_states``)."""
+    return encode(keys.ARM_JOINT_STATES, joint_states_msg(t_s, l1_m, l2_m, theta_rad, gripper_closure, l1_rate_m_s, l2_rate_m_s, theta_rate_rad_s))
+
+
+def arm_state_to_msgs(state: ArmState, tick: int = 0, commands_received: int = 0, commands_refused: int = 0,
+                      updates: int = 0) -> tuple[Any, Any]:
+    """An :class:`ArmState` as its two messages, ``(JointState, ArmStatus)``.
+
+    Args:
+        state: The driver's state.
+        tick: The lockstep tick of its measurement (0 outside lockstep).
+        commands_received, commands_refused, updates: The arm node's counters.
+    """
+    closure = 0.0 if state.gripper is Gripper.OPEN else 1.0
+    js = joint_states_msg(state.t_s, state.l1_m, state.l2_m, state.theta_rad, closure,
+                          state.l1_rate_m_s, state.l2_rate_m_s, state.theta_rate_rad_s)
+    status = msg_class("tapearm_msgs/msg/ArmStatus")(
+        header=header(state.t_s, ARM_PLANE_FRAME), tick=int(tick), mode=_MODES[state.mode], arrived=bool(state.arrived),
+        reference_l1_m=float(state.reference_l1_m), reference_l2_m=float(state.reference_l2_m),
+        reference_theta_rad=float(state.reference_theta_rad), tip_x_m=float(state.tip_x_m), tip_y_m=float(state.tip_y_m),
+        cable_left_m=float(state.cable_left_m), cable_right_m=float(state.cable_right_m),
+        cable_left_tension_n=float(state.cable_left_tension_n), cable_right_tension_n=float(state.cable_right_tension_n),
+        gripper=_GRIPPERS[state.gripper], faults=sorted(state.faults),
+        commands_received=int(commands_received), commands_refused=int(commands_refused), updates=int(updates),
+    )
+    return js, status
+
+
+def arm_state_from_msgs(joint_states: Any, status: Any) -> ArmState:
+    """The :class:`ArmState` that :func:`arm_state_to_msgs` encoded (time from the joint states)."""
+    p, v = joint_states.position, joint_states.velocity
+    if len(v) == 0:
+        v = np.zeros(len(JOINT_NAMES))
+    modes = {i: m for m, i in _MODES.items()}
+    grippers = {i: g for g, i in _GRIPPERS.items()}
+    return ArmState(
+        t_s=from_time(joint_states.header.stamp), mode=modes[status.mode],
+        l1_m=float(p[0]), l2_m=float(p[1]), theta_rad=float(p[2]),
+        l1_rate_m_s=float(v[0]), l2_rate_m_s=float(v[1]), theta_rate_rad_s=float(v[2]),
+        tip_x_m=status.tip_x_m, tip_y_m=status.tip_y_m,
+        reference_l1_m=status.reference_l1_m, reference_l2_m=status.reference_l2_m, reference_theta_rad=status.reference_theta_rad,
+        cable_left_m=status.cable_left_m, cable_right_m=status.cable_right_m,
+        cable_left_tension_n=status.cable_left_tension_n, cable_right_tension_n=status.cable_right_tension_n,
+        gripper=grippers[status.gripper], faults=frozenset(status.faults), arrived=bool(status.arrived),
+    )
+
+
+def actuator_command_to_msg(command: ActuatorCommand, t_s: float, tick: int = 0) -> Any:
+    """``tapearm_msgs/ActuatorCommand`` of an :class:`ActuatorCommand` answering the measurement at ``t_s`` (tick ``tick``)."""
+    fields = {f.name: getattr(command, f.name) for f in dataclasses.fields(command)}
+    fields = {k: (bool(v) if k == "gripper_closed" else float(v)) for k, v in fields.items()}
+    return msg_class("tapearm_msgs/msg/ActuatorCommand")(header=header(t_s), tick=int(tick), **fields)
+
+
+def actuator_command_from_msg(msg: Any) -> tuple[int, ActuatorCommand]:
+    """``(tick, ActuatorCommand)`` from a ``tapearm_msgs/ActuatorCommand``."""
+    names = [f.name for f in dataclasses.fields(ActuatorCommand)]
+    return int(msg.tick), ActuatorCommand(**{n: getattr(msg, n) for n in names})
+
+
+def arm_measurement_to_msg(meas: ArmMeasurement, tick: int = 0) -> Any:
+    """``tapearm_msgs/ArmMeasurement`` of an :class:`ArmMeasurement` (stamp ``meas.t_s``)."""
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(meas):
+        value = getattr(meas, f.name)
+        if f.name == "t_s":
+            continue
+        if f.name == "faults":
+            fields[f.name] = sorted(value)
+        elif f.name.startswith("gripper_"):
+            fields[f.name] = bool(value)
+        else:
+            fields[f.name] = float(value)
+    return msg_class("tapearm_msgs/msg/ArmMeasurement")(header=header(meas.t_s), tick=int(tick), **fields)
+
+
+def arm_measurement_from_msg(msg: Any) -> tuple[int, ArmMeasurement]:
+    """``(tick, ArmMeasurement)`` from a ``tapearm_msgs/ArmMeasurement``."""
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(ArmMeasurement):
+        if f.name == "t_s":
+            values[f.name] = from_time(msg.header.stamp)
+        elif f.name == "faults":
+            values[f.name] = frozenset(msg.faults)
+        else:
+            values[f.name] = getattr(msg, f.name)
+    return int(msg.tick), ArmMeasurement(**values)
+
+
+@dataclass(frozen=True)
+class DriverCommand:
+    """One command to the arm driver, as ``arm/command`` carries it.
+
+    Build one with the class methods; :meth:`apply_to` calls the matching :class:`ArmDriver` method.
+
+    Attributes:
+        mode: One of :data:`COMMAND_MODES`.
+        l1_m, l2_m, theta_rad: Joint goal (``joint``); ``l1_m``/``theta_rad`` also constrain ``task`` when given.
+        duration_s: ``joint``: take at least this long, s (None: as fast as allowed).
+        x_m, y_m: ``task``: tool-point target in the arm plane, m.
+        l1_rate_m_s, l2_rate_m_s, theta_rate_rad_s: ``rates``.
+    """
+
+    mode: str
+    l1_m: float | None = None
+    l2_m: float | None = None
+    theta_rad: float | None = None
+    duration_s: float | None = None
+    x_m: float = 0.0
+    y_m: float = 0.0
+    l1_rate_m_s: float = 0.0
+    l2_rate_m_s: float = 0.0
+    theta_rate_rad_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in COMMAND_MODES:
+            raise BusMessageError(keys.ARM_COMMAND, f"mode {self.mode!r} is not one of {', '.join(COMMAND_MODES)}")
+
+    @classmethod
+    def joint(cls, l1_m: float, l2_m: float, theta_rad: float, duration_s: float | None = None) -> DriverCommand:
+        """Move to a configuration."""
+        return cls("joint", l1_m=l1_m, l2_m=l2_m, theta_rad=theta_rad, duration_s=duration_s)
+
+    @classmethod
+    def task(cls, x_m: float, y_m: float, l1_m: float | None = None, theta_rad: float | None = None) -> DriverCommand:
+        """Move the tool point to (x, y) in the arm plane."""
+        return cls("task", x_m=x_m, y_m=y_m, l1_m=l1_m, theta_rad=theta_rad)
+
+    @classmethod
+    def rates(cls, l1_rate_m_s: float, l2_rate_m_s: float, theta_rate_rad_s: float) -> DriverCommand:
+        """Follow rates."""
+        return cls("rates", l1_rate_m_s=l1_rate_m_s, l2_rate_m_s=l2_rate_m_s, theta_rate_rad_s=theta_rate_rad_s)
+
+    @classmethod
+    def simple(cls, mode: str) -> DriverCommand:
+        """``grab``, ``release``, ``stow``, ``hold`` or ``keepalive``."""
+        if mode in ("joint", "task", "rates"):
+            raise BusMessageError(keys.ARM_COMMAND, f"mode {mode!r} needs its values: use DriverCommand.{mode}()")
+        return cls(mode)
+
+    def apply_to(self, driver: ArmDriver) -> None:
+        """Call the driver method this command stands for (it may raise the driver's ``CommandRefused``)."""
+        if self.mode == "joint":
+            assert self.l1_m is not None and self.l2_m is not None and self.theta_rad is not None
+            driver.command_joint(self.l1_m, self.l2_m, self.theta_rad, self.duration_s)
+        elif self.mode == "task":
+            driver.command_task(self.x_m, self.y_m, self.l1_m, self.theta_rad)
+        elif self.mode == "rates":
+            driver.command_rates(self.l1_rate_m_s, self.l2_rate_m_s, self.theta_rate_rad_s)
+        else:
+            getattr(driver, self.mode)()
+
+
+def arm_command_to_msg(command: DriverCommand, t_s: float, tick: int = 0) -> Any:
+    """``tapearm_msgs/ArmCommand`` of a :class:`DriverCommand`."""
+    return msg_class("tapearm_msgs/msg/ArmCommand")(
+        header=header(t_s, ARM_PLANE_FRAME), tick=int(tick), mode=COMMAND_MODES.index(command.mode),
+        l1_m=float(command.l1_m or 0.0), l2_m=float(command.l2_m or 0.0), theta_rad=float(command.theta_rad or 0.0),
+        duration_s=float(command.duration_s or 0.0), x_m=float(command.x_m), y_m=float(command.y_m),
+        use_l1=command.mode == "task" and command.l1_m is not None,
+        use_theta=command.mode == "task" and command.theta_rad is not None,
+        l1_rate_m_s=float(command.l1_rate_m_s), l2_rate_m_s=float(command.l2_rate_m_s),
+        theta_rate_rad_s=float(command.theta_rate_rad_s),
+    )
+
+
+def arm_command_from_msg(msg: Any) -> tuple[int, DriverCommand]:
+    """``(tick, DriverCommand)`` from a ``tapearm_msgs/ArmCommand``."""
+    mode = COMMAND_MODES[msg.mode]
+    if mode == "joint":
+        cmd = DriverCommand.joint(msg.l1_m, msg.l2_m, msg.theta_rad, msg.duration_s if msg.duration_s > 0 else None)
+    elif mode == "task":
+        cmd = DriverCommand.task(msg.x_m, msg.y_m, msg.l1_m if msg.use_l1 else None, msg.theta_rad if msg.use_theta else None)
+    elif mode == "rates":
+        cmd = DriverCommand.rates(msg.l1_rate_m_s, msg.l2_rate_m_s, msg.theta_rate_rad_s)
+    else:
+        cmd = DriverCommand.simple(mode)
+    return int(msg.tick), cmd
+
+
+# ----------------------------------------------------------------------------- vehicle
+def wrench_msg(t_s: float, wrench: MountWrench) -> Any:
+    """``geometry_msgs/WrenchStamped`` of the wrench the arm puts on the vehicle, body axes (FLU) at the mount (frame ``arm_mount``)."""
+    return msg_class("geometry_msgs/msg/WrenchStamped")(
+        header=header(t_s, MOUNT_FRAME),
+        wrench=msg_class("geometry_msgs/msg/Wrench")(force=_vec3("geometry_msgs/msg/Vector3", wrench.force_body_n),
+                                                     torque=_vec3("geometry_msgs/msg/Vector3", wrench.torque_body_nm)),
+    )
+
+
+def encode_wrench(t_s: float, force_body_n: ArrayLike, torque_body_nm: ArrayLike) -> bytes:
+    """CDR bytes of the mount wrench (the payload of ``arm/wrench``): force N, torque N m about the mount, body FLU."""
+    return encode(keys.ARM_WRENCH, wrench_msg(t_s, MountWrench(np.asarray(force_body_n, float), np.asarray(torque_body_nm, float))))
+
+
+def wrench_from_msg(msg: Any) -> tuple[float, MountWrench]:
+    """``(t_s, MountWrench)`` from a ``geometry_msgs/WrenchStamped``."""
+    return from_time(msg.header.stamp), MountWrench(_arr(msg.wrench.force), _arr(msg.wrench.torque))
+
+
+def odometry_msg(t_s: float, state: VehicleState) -> Any:
+    """``nav_msgs/Odometry`` of a :class:`VehicleState`.
+
+    Pose in ``world`` (ENU-like, z up); twist in the child frame ``base_link`` (body FLU) as REP-105 asks:
+    the world velocity is rotated into the body. Covariances are zero (ground truth or unknown).
+    """
+    q = quat_normalize(state.quat_wxyz)
+    r_world_body = quat_to_matrix(q)
+    v_body = r_world_body.T @ np.asarray(state.velocity_world_m_s, dtype=float)
+    pose = msg_class("geometry_msgs/msg/Pose")(
+        position=_vec3("geometry_msgs/msg/Point", state.position_world_m),
+        orientation=msg_class("geometry_msgs/msg/Quaternion")(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0])),
+    )
+    twist = msg_class("geometry_msgs/msg/Twist")(linear=_vec3("geometry_msgs/msg/Vector3", v_body),
+                                                 angular=_vec3("geometry_msgs/msg/Vector3", state.rates_body_rad_s))
+    return msg_class("nav_msgs/msg/Odometry")(
+        header=header(t_s, WORLD_FRAME), child_frame_id=BODY_FRAME,
+        pose=msg_class("geometry_msgs/msg/PoseWithCovariance")(pose=pose, covariance=np.zeros(36)),
+        twist=msg_class("geometry_msgs/msg/TwistWithCovariance")(twist=twist, covariance=np.zeros(36)),
+    )
+
+
+def encode_odometry(t_s: float, state: VehicleState) -> bytes:
+    """CDR bytes of :func:`odometry_msg` (the payload of ``vehicle/odometry``)."""
+    return encode(keys.VEHICLE_ODOMETRY, odometry_msg(t_s, state))
+
+
+def odometry_from_msg(msg: Any) -> tuple[float, VehicleState]:
+    """``(t_s, VehicleState)`` from a ``nav_msgs/Odometry`` (body twist rotated back to a world velocity)."""
+    o = msg.pose.pose.orientation
+    q = quat_normalize([o.w, o.x, o.y, o.z])
+    v_world = quat_to_matrix(q) @ _arr(msg.twist.twist.linear)
+    state = VehicleState.of(_arr(msg.pose.pose.position), v_world, q, _arr(msg.twist.twist.angular))
+    return from_time(msg.header.stamp), state
+
+
+def setpoint_to_msg(t_s: float, setpoint: Setpoint, tick: int = 0) -> Any:
+    """``tapearm_msgs/VehicleSetpoint`` of a :class:`Setpoint` (world frame)."""
+    return msg_class("tapearm_msgs/msg/VehicleSetpoint")(
+        header=header(t_s, WORLD_FRAME), tick=int(tick),
+        position=_vec3("geometry_msgs/msg/Point", setpoint.position_world_m), yaw_rad=float(setpoint.yaw_rad),
+        velocity=_vec3("geometry_msgs/msg/Vector3", setpoint.velocity_world_m_s),
+        acceleration=_vec3("geometry_msgs/msg/Vector3", setpoint.accel_world_m_s2),
+    )
+
+
+def setpoint_from_msg(msg: Any) -> tuple[float, Setpoint]:
+    """``(t_s, Setpoint)`` from a ``tapearm_msgs/VehicleSetpoint``."""
+    sp = Setpoint(_arr(msg.position), float(msg.yaw_rad), _arr(msg.velocity), _arr(msg.acceleration))
+    return from_time(msg.header.stamp), sp
+
+
+def rotor_command_msg(t_s: float, thrust_n: ArrayLike, tick: int = 0) -> Any:
+    """``tapearm_msgs/RotorCommand``: thrust per rotor, N, answering the state at ``t_s``."""
+    return msg_class("tapearm_msgs/msg/RotorCommand")(header=header(t_s), tick=int(tick),
+                                                       thrust_n=np.asarray(thrust_n, dtype=float).reshape(-1).copy())
+
+
+# ----------------------------------------------------------------------------- simulation and nodes
+def clock_msg(t_s: float) -> Any:
+    """``rosgraph_msgs/Clock`` at simulation time ``t_s``."""
+    return msg_class("rosgraph_msgs/msg/Clock")(clock=to_time(t_s))
+
+
+def encode_clock(t_s: float) -> bytes:
+    """CDR bytes of :func:`clock_msg` (the payload of ``sim/clock``)."""
+    return encode(keys.SIM_CLOCK, clock_msg(t_s))
+
+
+def tick_msg(tick: int, t_s: float, dt_s: float, awaited: list[str] | tuple[str, ...], realtime: bool = False) -> Any:
+    """``tapearm_msgs/SimTick``: tick ``tick`` at simulation time ``t_s``; the sim steps ``dt_s`` after the acks of ``awaited``."""
+    cls = msg_class("tapearm_msgs/msg/SimTick")
+    for node in awaited:
+        keys.check_id(node, "node_id")
+    return cls(header=header(t_s), tick=int(tick), dt_s=float(dt_s),
+               mode=cls.MODE_REALTIME if realtime else cls.MODE_LOCKSTEP, awaited=list(awaited))
+
+
+def ack_msg(tick: int, t_s: float, node_id: str, compute_s: float = 0.0) -> Any:
+    """``tapearm_msgs/TickAck``: ``node_id`` has published everything it has for tick ``tick``."""
+    return msg_class("tapearm_msgs/msg/TickAck")(header=header(t_s), tick=int(tick),
+                                                  node_id=keys.check_id(node_id, "node_id"), compute_s=float(compute_s))
