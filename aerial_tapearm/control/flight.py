@@ -37,7 +37,6 @@ from aerial_tapearm.control.mixer import MixerResult, QuadMixer
 from aerial_tapearm.control.rotation import (
     columns_to_quat_t,
     cross3,
-    cross3_t,
     quat_conj_multiply_canonical_t,
     quat_from_two_vectors_t,
     quat_multiply_t,
@@ -53,6 +52,9 @@ def _vec3(x: ArrayLike) -> NDArray[np.float64]:
     """A float copy of a 3-vector (never a view: MuJoCo's sensor arrays change under it)."""
     a = np.array(x, dtype=float)
     return a if a.shape == (3,) else a.reshape(3)
+
+
+_ZERO3 = (0.0, 0.0, 0.0)
 
 
 def _floats(x: ArrayLike) -> list[float]:
@@ -134,8 +136,9 @@ class MountWrench:
             r_body_site: Rotation body-from-site, shape (3, 3) (identity when the arm base is aligned
                 with the body, as the quadrotor model mounts it).
         """
-        if r_body_site is None:
-            return cls(-_vec3(force_site_n), -_vec3(torque_site_nm))
+        if r_body_site is None:  # the negation is the copy
+            f, t = np.asarray(force_site_n, dtype=float), np.asarray(torque_site_nm, dtype=float)
+            return cls(-(f if f.shape == (3,) else f.reshape(3)), -(t if t.shape == (3,) else t.reshape(3)))
         r = np.asarray(r_body_site, dtype=float)
         return cls(-(r @ _vec3(force_site_n)), -(r @ _vec3(torque_site_nm)))
 
@@ -218,6 +221,7 @@ class FlightController:
         self._ki_rate = (float(c.rate_i_rp_1_s2), float(c.rate_i_yaw_1_s2))
         self._kd_rate = (float(c.rate_d_rp_unitless), 0.0)
         self._rate_int_max = float(c.rate_integral_max_rad_s2)
+        self._rate_gains = (*self._kp_rate, *self._kd_rate, *self._ki_rate, self._rate_int_max)
         self._tan_tilt_max = math.tan(math.radians(c.tilt_max_deg))
         self._thrust_z_min = 0.1 * self.mass_kg * self.gravity_m_s2
         self._a_vel = 1.0 - math.exp(-1.0 / 5.0)  # derivative low-passes: 5 and 3 loop periods
@@ -251,17 +255,15 @@ class FlightController:
         self._ff_tau_com: tuple[float, ...] = zero
         self._thrust, self._rp_scale, self._yaw_scale, self._shift_n = self.mixer.mix_floats(0.0, 0.0, 0.0, 0.0)
 
-    # ---- the three loops -------------------------------------------------------------------------
+    # ---- the three loops (on plain floats) -------------------------------------------------------
 
-    def _position_loop(self, s: VehicleState, sp: Setpoint, dt: float) -> None:
-        px, py, pz = _floats(s.position_world_m)
-        vx, vy, vz = _floats(s.velocity_world_m_s)
-        qx, qy, qz = _floats(sp.position_world_m)
-        fx, fy, fz = _floats(sp.velocity_world_m_s)
+    def _position_loop(self, p: list[float], v: list[float], sp: list[float], sp_vel: list[float], sp_acc: list[float], dt: float) -> None:
+        px, py, pz = p
+        vx, vy, vz = v
         kxy, kz = self._kp_pos
-        ux = kxy * (qx - px) + fx
-        uy = kxy * (qy - py) + fy
-        uz = kz * (qz - pz) + fz
+        ux = kxy * (sp[0] - px) + sp_vel[0]
+        uy = kxy * (sp[1] - py) + sp_vel[1]
+        uz = kz * (sp[2] - pz) + sp_vel[2]
         vmax_xy, vmax_z = self._vel_max
         h = math.hypot(ux, uy)
         if h > vmax_xy:
@@ -283,10 +285,9 @@ class FlightController:
         ix, iy, iz = self._vel_int
         kpxy, kpz = self._kp_vel
         kdxy, kdz = self._kd_vel
-        sx, sy, sz = _floats(sp.accel_world_m_s2)
-        ax = kpxy * ex + ix - kdxy * dx + sx
-        ay = kpxy * ey + iy - kdxy * dy + sy
-        az = kpz * ez + iz - kdz * dz + sz
+        ax = kpxy * ex + ix - kdxy * dx + sp_acc[0]
+        ay = kpxy * ey + iy - kdxy * dy + sp_acc[1]
+        az = kpz * ez + iz - kdz * dz + sp_acc[2]
         amax = self._accel_max_xy
         h = math.hypot(ax, ay)
         sat_xy = h > amax
@@ -310,19 +311,19 @@ class FlightController:
         self._vel_sp = (ux, uy, uz)
         self._acc_sp = (ax, ay, az)
 
-    def _attitude_loop(self, s: VehicleState, sp: Setpoint) -> None:
+    def _attitude_loop(self, q: tuple[float, ...], yaw: float) -> None:
         m = self.mass_kg
         ax, ay, az = self._acc_sp
         # Thrust vector the rotors must make, world frame.
         tx, ty, tz = m * ax, m * ay, m * (az + self.gravity_m_s2)
-        q = tuple(_floats(s.quat_wxyz))
         r0, r1, r2 = quat_to_matrix_t(*q)
         if self.feedforward:
             f0, f1, f2 = self._ff_force
             tx = tx - (r0[0] * f0 + r0[1] * f1 + r0[2] * f2)
             ty = ty - (r1[0] * f0 + r1[1] * f1 + r1[2] * f2)
             tz = tz - (r2[0] * f0 + r2[1] * f1 + r2[2] * f2)
-        tz = max(tz, self._thrust_z_min)
+        if tz < self._thrust_z_min:
+            tz = self._thrust_z_min
         h = math.hypot(tx, ty)
         lim = tz * self._tan_tilt_max
         if h > lim:
@@ -331,15 +332,17 @@ class FlightController:
             ty *= k
         n = math.sqrt(tx * tx + ty * ty + tz * tz)
         z0, z1, z2 = tx / n, ty / n, tz / n
-        yaw = sp.yaw_rad
-        y0, y1, y2 = cross3_t(z0, z1, z2, math.cos(yaw), math.sin(yaw), 0.0)
+        # y_d = z_d x (cos yaw, sin yaw, 0), normalized; x_d = y_d x z_d.
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        y0, y1, y2 = z1 * 0.0 - z2 * sy, z2 * cy - z0 * 0.0, z0 * sy - z1 * cy
         n = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
         y0, y1, y2 = y0 / n, y1 / n, y2 / n
-        q_d = columns_to_quat_t(cross3_t(y0, y1, y2, z0, z1, z2), (y0, y1, y2), (z0, z1, z2))
+        q_d = columns_to_quat_t((y1 * z2 - y2 * z1, y2 * z0 - y0 * z2, y0 * z1 - y1 * z0), (y0, y1, y2), (z0, z1, z2))
         self._att_sp = q_d
         # Collective: the thrust vector's component along the current body z axis.
         e_z = (r0[2], r1[2], r2[2])
-        self._collective = max(0.0, tx * e_z[0] + ty * e_z[1] + tz * e_z[2])
+        c = tx * e_z[0] + ty * e_z[1] + tz * e_z[2]
+        self._collective = c if c > 0.0 else 0.0
         self._rates_sp = self._attitude_error_rates(q, q_d, e_z)
 
     def _attitude_error_rates(self, q: tuple[float, ...], q_d: tuple[float, ...], e_z: tuple[float, ...]) -> tuple[float, float, float]:
@@ -353,18 +356,22 @@ class FlightController:
         w = min(1.0, max(-1.0, q_mix[0]))
         z = min(1.0, max(-1.0, q_mix[3]))
         yw = self._yaw_weight
-        q_d_mixed = quat_multiply_t(q_red, (math.cos(yw * math.acos(w)), 0.0, 0.0, math.sin(yw * math.asin(z))))
+        # q_red * (cos(yw acos w), 0, 0, sin(yw asin z))
+        cw, sz = math.cos(yw * math.acos(w)), math.sin(yw * math.asin(z))
+        aw, ax, ay, az = q_red
+        q_d_mixed = (aw * cw - az * sz, ax * cw + ay * sz, ay * cw - ax * sz, aw * sz + az * cw)
         _, ex, ey, ez = quat_conj_multiply_canonical_t(q, q_d_mixed)
         k_rp, k_yaw = self._kp_att
         m0, m1, m2 = self._rate_max
         return (min(max(2.0 * ex * k_rp, -m0), m0), min(max(2.0 * ey * k_rp, -m1), m1), min(max(2.0 * ez * k_yaw, -m2), m2))
 
-    def _rate_loop(self, s: VehicleState, dt: float) -> None:
-        wx, wy, wz = _floats(s.rates_body_rad_s)
+    def _rate_loop(self, w: list[float]) -> None:
+        wx, wy, wz = w
         sx, sy, sz = self._rates_sp
         ex, ey, ez = sx - wx, sy - wy, sz - wz
         dx, dy, dz = self._rate_dot_est
         prev = self._prev_rates
+        dt = self._dt_rate
         if prev is not None:
             a = self._a_rate
             dx += a * ((wx - prev[0]) / dt - dx)
@@ -373,8 +380,7 @@ class FlightController:
             self._rate_dot_est = (dx, dy, dz)
         self._prev_rates = (wx, wy, wz)
         ix, iy, iz = self._rate_int
-        kp_rp, kp_yaw = self._kp_rate
-        kd_rp, kd_yaw = self._kd_rate
+        kp_rp, kp_yaw, kd_rp, kd_yaw, ki_rp, ki_yaw, lim = self._rate_gains
         a0 = kp_rp * ex + ix - kd_rp * dx
         a1 = kp_rp * ey + iy - kd_rp * dy
         a2 = kp_yaw * ez + iz - kd_yaw * dz
@@ -393,48 +399,43 @@ class FlightController:
             t1 = (j10 * a0 + j11 * a1 + j12 * a2) + (wz * h0 - wx * h2)
             t2 = (j20 * a0 + j21 * a1 + j22 * a2) + (wx * h1 - wy * h0)
         if self.feedforward:
-            c0, c1, c2 = cross3_t(*self._mount, *self._ff_force)
+            # Cancel the mount's torque about the COM: tau + r_mount x F.
+            m0, m1, m2 = self._mount
+            f0, f1, f2 = self._ff_force
             tq0, tq1, tq2 = self._ff_torque
-            ff = (tq0 + c0, tq1 + c1, tq2 + c2)
+            ff = (tq0 + (m1 * f2 - m2 * f1), tq1 + (m2 * f0 - m0 * f2), tq2 + (m0 * f1 - m1 * f0))
             t0, t1, t2 = t0 - ff[0], t1 - ff[1], t2 - ff[2]
         else:
             ff = (0.0, 0.0, 0.0)
         thrust, rp_scale, yaw_scale, shift = self.mixer.mix_floats(self._collective, t0, t1, t2)
-        ki_rp, ki_yaw = self._ki_rate
-        gx = 0.0 if rp_scale < 1.0 else ki_rp * ex * dt
-        gy = 0.0 if rp_scale < 1.0 else ki_rp * ey * dt
-        gz = 0.0 if yaw_scale < 1.0 else ki_yaw * ez * dt
-        lim = self._rate_int_max
-        self._rate_int = (min(max(ix + gx, -lim), lim), min(max(iy + gy, -lim), lim), min(max(iz + gz, -lim), lim))
+        if rp_scale < 1.0:
+            ix = min(max(ix + 0.0, -lim), lim)
+            iy = min(max(iy + 0.0, -lim), lim)
+        else:
+            ix = min(max(ix + ki_rp * ex * dt, -lim), lim)
+            iy = min(max(iy + ki_rp * ey * dt, -lim), lim)
+        iz = min(max(iz + (0.0 if yaw_scale < 1.0 else ki_yaw * ez * dt), -lim), lim)
+        self._rate_int = (ix, iy, iz)
         self._torque = (t0, t1, t2)
         self._ff_tau_com = ff
         self._thrust, self._rp_scale, self._yaw_scale, self._shift_n = thrust, rp_scale, yaw_scale, shift
 
-    def _filter_feedforward(self, wrench: MountWrench | None) -> None:
-        if wrench is None:
-            f0 = f1 = f2 = t0 = t1 = t2 = 0.0
-        else:
-            f0, f1, f2 = _floats(wrench.force_body_n)
-            t0, t1, t2 = _floats(wrench.torque_body_nm)
+    def _filter_feedforward(self, f: list[float], t: list[float]) -> None:
         if not self._ff_init:
-            self._ff_force = (float(f0), float(f1), float(f2))
-            self._ff_torque = (float(t0), float(t1), float(t2))
+            self._ff_force = (float(f[0]), float(f[1]), float(f[2]))
+            self._ff_torque = (float(t[0]), float(t[1]), float(t[2]))
             self._ff_init = True
             return
         a = self._a_ff
         g0, g1, g2 = self._ff_force
-        self._ff_force = (g0 + a * (f0 - g0), g1 + a * (f1 - g1), g2 + a * (f2 - g2))
+        self._ff_force = (g0 + a * (f[0] - g0), g1 + a * (f[1] - g1), g2 + a * (f[2] - g2))
         g0, g1, g2 = self._ff_torque
-        self._ff_torque = (g0 + a * (t0 - g0), g1 + a * (t1 - g1), g2 + a * (t2 - g2))
+        self._ff_torque = (g0 + a * (t[0] - g0), g1 + a * (t[1] - g1), g2 + a * (t[2] - g2))
 
     # ---- the public step -------------------------------------------------------------------------
 
-    def update_thrusts(self, state: VehicleState, setpoint: Setpoint, mount_wrench: MountWrench | None, t_s: float) -> tuple[float, ...]:
-        """:meth:`update` returning only the rotor thrust commands, N, one per rotor (a tuple of floats).
-
-        The same step, with the same effect on the controller's state; it only skips building the
-        :class:`ControlOutput` (use it where only the commands are needed, as in a simulation loop).
-        """
+    def _schedule(self, t_s: float) -> tuple[bool, bool, bool]:
+        """Which loops are due at ``t_s`` (position, attitude, rate), advancing their schedule."""
         tt = t_s + self._tol_s
         run_pos = tt >= self._next_pos
         if run_pos:
@@ -448,13 +449,86 @@ class FlightController:
         if run_rate:
             p = self._dt_rate
             self._next_rate = (math.floor(tt / p) + 1) * p
-            self._filter_feedforward(mount_wrench)
-        if run_pos:
-            self._position_loop(state, setpoint, self._dt_pos)
-        if run_att:
-            self._attitude_loop(state, setpoint)
+        return run_pos, run_att, run_rate
+
+    def update_thrusts(self, state: VehicleState, setpoint: Setpoint, mount_wrench: MountWrench | None, t_s: float) -> tuple[float, ...]:
+        """:meth:`update` returning only the rotor thrust commands, N, one per rotor (a tuple of floats).
+
+        The same step, with the same effect on the controller's state; it only skips building the
+        :class:`ControlOutput` (use it where only the commands are needed, as in a simulation loop).
+        """
+        run_pos, run_att, run_rate = self._schedule(t_s)
         if run_rate:
-            self._rate_loop(state, self._dt_rate)
+            if mount_wrench is None:
+                self._filter_feedforward(_ZERO3, _ZERO3)
+            else:
+                self._filter_feedforward(_floats(mount_wrench.force_body_n), _floats(mount_wrench.torque_body_nm))
+        if run_pos:
+            self._position_loop(
+                _floats(state.position_world_m),
+                _floats(state.velocity_world_m_s),
+                _floats(setpoint.position_world_m),
+                _floats(setpoint.velocity_world_m_s),
+                _floats(setpoint.accel_world_m_s2),
+                self._dt_pos,
+            )
+        if run_att:
+            self._attitude_loop(tuple(_floats(state.quat_wxyz)), setpoint.yaw_rad)
+        if run_rate:
+            self._rate_loop(_floats(state.rates_body_rad_s))
+        return self._thrust
+
+    def update_thrusts_from(
+        self,
+        position_world_m: ArrayLike,
+        velocity_world_m_s: ArrayLike,
+        quat_wxyz: ArrayLike,
+        rates_body_rad_s: ArrayLike,
+        setpoint_world_m: ArrayLike,
+        setpoint_velocity_world_m_s: ArrayLike | None,
+        mount_wrench: MountWrench | None,
+        t_s: float,
+    ) -> tuple[float, ...]:
+        """:meth:`update_thrusts` on raw vectors, without building a :class:`VehicleState` or :class:`Setpoint`.
+
+        The same as ``update_thrusts(VehicleState.of(position_world_m, velocity_world_m_s, quat_wxyz,
+        rates_body_rad_s), Setpoint(setpoint_world_m, 0.0, setpoint_velocity_world_m_s), mount_wrench,
+        t_s)`` (heading 0, no acceleration feedforward). The vectors are read during the call and not
+        kept, so views into a simulator's arrays (e.g. slices of MuJoCo's ``sensordata``) can be passed
+        without copying.
+
+        Args:
+            position_world_m, velocity_world_m_s, quat_wxyz, rates_body_rad_s: The vehicle's state, as
+                in :class:`VehicleState` (the quaternion need not be exactly unit).
+            setpoint_world_m: Position setpoint, world, m, shape (3,).
+            setpoint_velocity_world_m_s: Its velocity feedforward, world, m/s (``None``: zero).
+            mount_wrench: As for :meth:`update`.
+            t_s: Simulation time, s (non-decreasing).
+
+        Returns:
+            The thrust command of each rotor, N.
+        """
+        run_pos, run_att, run_rate = self._schedule(t_s)
+        if run_rate:
+            if mount_wrench is None:
+                self._filter_feedforward(_ZERO3, _ZERO3)
+            else:
+                self._filter_feedforward(_floats(mount_wrench.force_body_n), _floats(mount_wrench.torque_body_nm))
+        if run_pos:
+            self._position_loop(
+                _floats(position_world_m),
+                _floats(velocity_world_m_s),
+                _floats(setpoint_world_m),
+                _ZERO3 if setpoint_velocity_world_m_s is None else _floats(setpoint_velocity_world_m_s),
+                _ZERO3,
+                self._dt_pos,
+            )
+        if run_att:
+            w, x, y, z = _floats(quat_wxyz)
+            n = math.sqrt(w * w + x * x + y * y + z * z)  # as VehicleState.of
+            self._attitude_loop((w / n, x / n, y / n, z / n), 0.0)
+        if run_rate:
+            self._rate_loop(_floats(rates_body_rad_s))
         return self._thrust
 
     def update(self, state: VehicleState, setpoint: Setpoint, mount_wrench: MountWrench | None, t_s: float) -> ControlOutput:
@@ -471,15 +545,18 @@ class FlightController:
             The commands (``thrust_per_rotor_n``) and the loops' internals.
         """
         thrust = self.update_thrusts(state, setpoint, mount_wrench, t_s)
+        # All the vectors in one array, handed out as (fresh, non-overlapping) slices of it.
+        a = np.array((*thrust, *self._torque, *self._acc_sp, *self._vel_sp, *self._att_sp, *self._rates_sp, *self._ff_tau_com))
+        n = len(thrust)
         return ControlOutput(
-            thrust_per_rotor_n=np.array(thrust),
+            thrust_per_rotor_n=a[:n],
             collective_thrust_n=self._collective,
-            torque_body_nm=np.array(self._torque),
-            accel_setpoint_world_m_s2=np.array(self._acc_sp),
-            velocity_setpoint_world_m_s=np.array(self._vel_sp),
-            attitude_setpoint_wxyz=np.array(self._att_sp),
-            rates_setpoint_body_rad_s=np.array(self._rates_sp),
-            feedforward_torque_body_nm=np.array(self._ff_tau_com),
+            torque_body_nm=a[n : n + 3],
+            accel_setpoint_world_m_s2=a[n + 3 : n + 6],
+            velocity_setpoint_world_m_s=a[n + 6 : n + 9],
+            attitude_setpoint_wxyz=a[n + 9 : n + 13],
+            rates_setpoint_body_rad_s=a[n + 13 : n + 16],
+            feedforward_torque_body_nm=a[n + 16 : n + 19],
             mixer=self.mixer.result(thrust, self._rp_scale, self._yaw_scale, self._shift_n),
         )
 

@@ -70,6 +70,8 @@ class QuadMixer:
         # on 4-vectors): per rotor (mixing column 0, 1, 2, 3, collective direction).
         self._rows = tuple(zip(*(self.mixing[:, k].tolist() for k in range(4)), self._collective_dir.tolist()))
         self._dir_sum = float(np.sum(self._collective_dir))
+        # Four rotors (the quadrotor): the same numbers flat, for the unrolled allocation.
+        self._quad = (*(x for k in range(4) for x in self.mixing[:, k].tolist()), *self._collective_dir.tolist()) if len(p) == 4 else None
 
     @classmethod
     def from_rotor_spec(cls, rotor: object) -> "QuadMixer":
@@ -116,23 +118,60 @@ class QuadMixer:
         Returns:
             (thrust per rotor N, roll/pitch scale, yaw scale, collective shift N), as in :class:`MixerResult`.
         """
+        k = self._quad
+        if k is None:
+            return self._mix_floats_any(collective_thrust_n, tx, ty, tz)
+        # Unrolled for four rotors: column 0 of the mixing matrix c*, 1 x*, 2 y*, 3 z*, collective direction d*.
+        c0, c1, c2, c3, x0, x1, x2, x3, y0, y1, y2, y3, z0, z1, z2, z3, d0, d1, d2, d3 = k
+        fmax = self.max_thrust_n
+        f0, f1, f2, f3 = x0 * tx + y0 * ty, x1 * tx + y1 * ty, x2 * tx + y2 * ty, x3 * tx + y3 * ty
+        # 1. Roll/pitch alone must fit in the range of the rotors.
+        rp_scale = 1.0
+        r0, r1, r2, r3 = f0 / d0, f1 / d1, f2 / d2, f3 / d3
+        spread = max(r0, r1, r2, r3) - min(r0, r1, r2, r3)
+        if spread > fmax:
+            rp_scale = fmax / spread
+            f0, f1, f2, f3 = f0 * rp_scale, f1 * rp_scale, f2 * rp_scale, f3 * rp_scale
+        # 2. Shift the collective (along d) the least that brings every rotor into [0, fmax].
+        f0, f1, f2, f3 = f0 + c0 * collective_thrust_n, f1 + c1 * collective_thrust_n, f2 + c2 * collective_thrust_n, f3 + c3 * collective_thrust_n
+        lo = max(-f0 / d0, -f1 / d1, -f2 / d2, -f3 / d3)  # smallest shift keeping f >= 0
+        hi = min((fmax - f0) / d0, (fmax - f1) / d1, (fmax - f2) / d2, (fmax - f3) / d3)  # largest shift keeping f <= fmax
+        shift = min(max(0.0, lo), hi) if lo <= hi else lo
+        f0, f1, f2, f3 = f0 + shift * d0, f1 + shift * d1, f2 + shift * d2, f3 + shift * d3
+        # 3. Yaw: the largest fraction in [0, 1] that fits without moving the collective.
+        g0, g1, g2, g3 = z0 * tz, z1 * tz, z2 * tz, z3 * tz
+        yaw_scale = 1.0
+        for fi, yi in ((f0, g0), (f1, g1), (f2, g2), (f3, g3)):
+            if yi > 0.0:
+                if fi + yi > fmax:
+                    yaw_scale = min(yaw_scale, max(0.0, (fmax - fi) / yi))
+            elif yi < 0.0 and fi + yi < 0.0:
+                yaw_scale = min(yaw_scale, max(0.0, -fi / yi))
+        # Clip to [0, fmax] (as min(max(f, 0), fmax)).
+        f0, f1, f2, f3 = f0 + yaw_scale * g0, f1 + yaw_scale * g1, f2 + yaw_scale * g2, f3 + yaw_scale * g3
+        thrust = (
+            0.0 if f0 < 0.0 else (fmax if f0 > fmax else f0),
+            0.0 if f1 < 0.0 else (fmax if f1 > fmax else f1),
+            0.0 if f2 < 0.0 else (fmax if f2 > fmax else f2),
+            0.0 if f3 < 0.0 else (fmax if f3 > fmax else f3),
+        )
+        return thrust, rp_scale, yaw_scale, (shift * self._dir_sum if abs(shift) > 1e-12 else 0.0)
+
+    def _mix_floats_any(self, collective_thrust_n: float, tx: float, ty: float, tz: float) -> tuple[tuple[float, ...], float, float, float]:
+        """:meth:`mix_floats` for any number of rotors."""
         fmax = self.max_thrust_n
         rows = self._rows
-        # f_rp = mixing[:, 1] tau_x + mixing[:, 2] tau_y, and its spread along the collective direction d.
         f_rp = [m1 * tx + m2 * ty for _, m1, m2, _, _ in rows]
-        # 1. Roll/pitch alone must fit in the range of the rotors.
         rp_scale = 1.0
         r = [fi / row[4] for fi, row in zip(f_rp, rows)]
         spread = max(r) - min(r)
         if spread > fmax:
             rp_scale = fmax / spread
             f_rp = [fi * rp_scale for fi in f_rp]
-        # 2. Shift the collective (along d) the least that brings every rotor into [0, fmax].
         f = [fi + row[0] * collective_thrust_n for fi, row in zip(f_rp, rows)]
-        lo = max([-fi / row[4] for fi, row in zip(f, rows)])  # smallest shift keeping f >= 0
-        hi = min([(fmax - fi) / row[4] for fi, row in zip(f, rows)])  # largest shift keeping f <= fmax
+        lo = max([-fi / row[4] for fi, row in zip(f, rows)])
+        hi = min([(fmax - fi) / row[4] for fi, row in zip(f, rows)])
         shift = min(max(0.0, lo), hi) if lo <= hi else lo
-        # 3. Yaw: the largest fraction in [0, 1] that fits without moving the collective.
         yaw_scale = 1.0
         out = []
         for fi, row in zip(f, rows):
