@@ -27,7 +27,7 @@ from aerial_tapearm.vehicle.spec import VehicleSpec, load_vehicle_spec
 
 CONTROL_DT_S = 0.01  # the arm driver's and the scenario's tick, s
 SYNC_LENGTH_M = 0.001  # the tape's run-time properties are refreshed when l1 + l2 has moved this much, m
-BLOCK_S = 0.002  # the co-simulation's inner period: flight rate loop, setpoint interpolation, s
+BLOCK_S = 0.002  # the co-simulation's inner period without a flight controller (tape property checks), s
 
 
 class CoSimulation:
@@ -66,6 +66,8 @@ class CoSimulation:
         self._synced = (math.nan, math.nan)
         self.vehicle = built.make_vehicle(self.model, self.data, self.world, seed)
         self.has_vehicle = self.vehicle is not None
+        if self.vehicle is not None:  # the flight controller's rate loop sets the block
+            self.block_steps = int(self.vehicle.spec.loop_divisors()["rate"])
         self._base_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "arm_base")
         self._ground_geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
         self._arm_bodies = self._subtree(self._base_body)

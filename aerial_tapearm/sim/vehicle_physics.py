@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aerial_tapearm.control.disturbance import DrydenGust, Wind, drag_force_world_n
-from aerial_tapearm.control.flight import FlightController, MountWrench, Setpoint, VehicleState
+from aerial_tapearm.control.flight import FlightController, MountWrench, VehicleState
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.sim.world_options import WorldOptions
 from aerial_tapearm.sim.physics import ArmPhysics
@@ -112,9 +112,12 @@ class QuadrotorPhysics:
         if motors_enabled:
             if not self._was_enabled:
                 self.controller.reset()
-            vel = np.zeros(3) if velocity_world_m_s is None else np.asarray(velocity_world_m_s, dtype=float)
-            out = self.controller.update(self.state(), Setpoint(np.asarray(setpoint_world_m, dtype=float), 0.0, vel), wrench, t_s)
-            self.data.ctrl[self._rotors] = out.thrust_per_rotor_n
+            sd = self.data.sensordata
+            p, v, q, g = self._pos[0], self._vel[0], self._quat[0], self._gyro[0]
+            # the controller's float fast path reads the sensor slices during the call (no copies kept)
+            self.data.ctrl[self._rotors] = self.controller.update_thrusts_from(
+                sd[p : p + 3], sd[v : v + 3], sd[q : q + 4], sd[g : g + 3], setpoint_world_m, velocity_world_m_s, wrench, t_s
+            )
         else:
             self.data.ctrl[self._rotors] = 0.0
         self._was_enabled = motors_enabled
