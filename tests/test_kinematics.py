@@ -160,3 +160,15 @@ def test_node_travel_alone_moves_l1_as_paper_fig_6b() -> None:
     r = K.actuator_rates(0.3, 0.5, 0.0, 0.05, -0.05, 0.0, D_M)
     assert float(r.extension_rate_m_s) == pytest.approx(0.0)
     assert float(r.node_rate_m_s) == pytest.approx(0.05)
+
+
+def test_scalar_cable_path_equals_the_vectorised_one() -> None:
+    """The driver's plain-float cable lengths and rates equal the numpy ones (1e-12)."""
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        l1, l2, th = rng.uniform(0.076, 2), rng.uniform(0.02, 2), rng.uniform(-0.96, 0.96)
+        r1, r2, rt = rng.uniform(-0.3, 0.3, 3)
+        cl, cr, clr, crr = K.cables_exact_scalar(l1, l2, th, 0.02, r1, r2, rt)
+        vl, vr = K.cable_lengths_exact(l1, l2, th, 0.02)
+        rates = K.actuator_rates(l1, l2, th, r1, r2, rt, 0.02)
+        np.testing.assert_allclose([cl, cr, clr, crr], [vl, vr, rates.cable_left_rate_m_s, rates.cable_right_rate_m_s], atol=1e-12)

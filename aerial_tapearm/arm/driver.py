@@ -31,9 +31,7 @@ from aerial_tapearm.arm import ik
 from aerial_tapearm.arm.backend import ActuatorCommand, ArmBackend, ArmMeasurement
 from aerial_tapearm.arm.kinematics import (
     KinematicLimits,
-    actuator_rates,
-    cable_lengths_exact,
-    forward,
+    cables_exact_scalar,
     inputs_from_lengths,
     lengths_from_inputs,
 )
@@ -573,19 +571,19 @@ class ArmDriver:
         if dt > 0:
             self._take_up_m = float(np.clip(self._take_up_m + cfg.pretension_gain_m_per_n_s * (cfg.pretension_n - slack) * dt, 0.0, cfg.pretension_take_up_max_m))
         d = self.spec.geometry.cable_offset_m
-        cl, cr = cable_lengths_exact(l1, l2, th_cmd, d)
-        rates = actuator_rates(l1, l2, th_ref, *self._rates_from_ref_vel(), d)
+        l1d, l2d, thd = self._rates_from_ref_vel()
+        cl, cr, cl_rate, cr_rate = cables_exact_scalar(l1, l2, th_cmd, d, l1d, l2d, thd)
         self.backend.write(
             ActuatorCommand(
                 q1_m=float(self._ref[0]),
                 q2_m=float(self._ref[1]),
-                cable_left_m=float(cl) - self._take_up_m,
-                cable_right_m=float(cr) - self._take_up_m,
+                cable_left_m=cl - self._take_up_m,
+                cable_right_m=cr - self._take_up_m,
                 gripper_closed=self._gripper_closed,
-                q1_rate_m_s=float(rates.extension_rate_m_s),
-                q2_rate_m_s=float(rates.node_rate_m_s),
-                cable_left_rate_m_s=float(rates.cable_left_rate_m_s),
-                cable_right_rate_m_s=float(rates.cable_right_rate_m_s),
+                q1_rate_m_s=l1d + l2d,
+                q2_rate_m_s=-l2d,
+                cable_left_rate_m_s=cl_rate,
+                cable_right_rate_m_s=cr_rate,
             )
         )
 
@@ -594,7 +592,8 @@ class ArmDriver:
         return q1d + q2d, -q2d, thd
 
     def _state(self, meas: ArmMeasurement) -> ArmState:
-        x, y = forward(meas.l1_m, meas.l2_m, meas.theta_rad)
+        x = meas.l2_m * math.sin(meas.theta_rad)  # forward kinematics, as kinematics.forward
+        y = meas.l1_m + meas.l2_m * math.cos(meas.theta_rad)
         l1r, l2r, thr = self._config_from_q(self._ref)
         gripper = Gripper.OPEN
         if meas.gripper_closed:
@@ -608,8 +607,8 @@ class ArmDriver:
             l1_rate_m_s=meas.l1_rate_m_s,
             l2_rate_m_s=meas.l2_rate_m_s,
             theta_rate_rad_s=meas.theta_rate_rad_s,
-            tip_x_m=float(x),
-            tip_y_m=float(y),
+            tip_x_m=x,
+            tip_y_m=y,
             reference_l1_m=l1r,
             reference_l2_m=l2r,
             reference_theta_rad=thr,

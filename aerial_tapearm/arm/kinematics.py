@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -236,3 +238,26 @@ def constant_theta_rates(l1_m: ArrayLike, l2_m: ArrayLike, theta_rad: ArrayLike,
     q1d = np.asarray(extension_rate_m_s, dtype=float)
     q2d = np.asarray(node_rate_m_s, dtype=float)
     return actuator_rates(l1_m, l2_m, theta_rad, q1d + q2d, -q2d, 0.0, offset_m, exact)
+
+
+def cables_exact_scalar(
+    l1_m: float, l2_m: float, theta_rad: float, offset_m: float, l1_rate_m_s: float = 0.0, l2_rate_m_s: float = 0.0, theta_rate_rad_s: float = 0.0
+) -> tuple[float, float, float, float]:
+    """Exact cable lengths and their rates for one configuration, in plain floats (the driver's per-tick path).
+
+    The same routing as :func:`cable_lengths_exact` and :func:`actuator_rates` (exact), without numpy's
+    per-call overhead.
+
+    Returns:
+        (cable_left_m, cable_right_m, cable_left_rate_m_s, cable_right_rate_m_s).
+    """
+    d = offset_m
+    s, c = math.sin(theta_rad), math.cos(theta_rad)
+    out = []
+    for side in (-1.0, 1.0):
+        c2 = math.sqrt(l2_m * l2_m + 2.0 * d * d * (1.0 - c) - 2.0 * side * l2_m * d * s)
+        dc_dl2 = (l2_m - side * d * s) / c2
+        dc_dth = (d * d * s - side * l2_m * d * c) / c2
+        out.append((l1_m + c2, l1_rate_m_s + dc_dl2 * l2_rate_m_s + dc_dth * theta_rate_rad_s))
+    (left, left_rate), (right, right_rate) = out
+    return left, right, left_rate, right_rate
