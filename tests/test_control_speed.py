@@ -161,6 +161,7 @@ def test_same_thrusts_at_every_physics_step_with_a_full_inertia(spec) -> None:
     for mode, seed in (("smooth", 3), ("jumps", 4)):
         worst, _ = _drive(spec, True, mode, seed, 2000, 0.001, inertia=j)
         print(f"{mode}, full inertia: max thrust difference {worst:.3e} N")
+        assert worst <= THRUST_TOL_N
 
 
 def test_mixer_matches_the_reference(spec) -> None:
