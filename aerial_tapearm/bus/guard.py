@@ -114,15 +114,12 @@ class GuardedSubscriber:
                 c.accepted += 1
             try:
                 self._handler(key, msg)
-            except Exception as exc:
+            except Exception as exc:  # noqa: BLE001 - the handler's bug is counted, not propagated
                 with self._lock:
                     c.callback_errors += 1
                 self._rate_limited(key, logging.ERROR, "handler for %s raised %s: %s", key, type(exc).__name__, exc)
         except Exception:  # a bug here must not kill the subscriber either
-            try:
-                self._logger.exception("guard on %s failed on a sample of %s", self.key_expr, key)
-            except Exception:
-                pass
+            self._logger.exception("guard on %s failed on a sample of %s", self.key_expr, key)
 
     def _rate_limited(self, key: str, level: int, fmt: str, *args: Any) -> None:
         now = time.monotonic()

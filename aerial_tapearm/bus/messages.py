@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from aerial_tapearm.arm.backend import ActuatorCommand, ArmMeasurement
 from aerial_tapearm.arm.driver import ArmState, Gripper, Mode
@@ -152,7 +152,7 @@ def encode(key_or_type: str, msg: Any) -> bytes:
         raise BusMessageError(key_or_type, f"{bad} is not finite", "non_finite")
     try:
         return bytes(typestore().serialize_cdr(msg, msgtype))
-    except Exception as exc:  # rosbags raises several types for out-of-range fields
+    except Exception as exc:  # noqa: BLE001 - rosbags raises several types for out-of-range fields
         raise BusMessageError(key_or_type, f"cannot serialize {msgtype}: {exc}") from None
 
 
@@ -177,7 +177,7 @@ def decode(key_or_type: str, payload: bytes | bytearray | memoryview, schema: st
         raise BusMessageError(key_or_type, f"payload is {schema}, the key carries {msgtype}", "wrong_type")
     try:
         msg = typestore().deserialize_cdr(bytes(payload), msgtype)
-    except Exception as exc:  # SerdeError, struct.error, UnicodeDecodeError, ...
+    except Exception as exc:  # noqa: BLE001 - SerdeError, struct.error, UnicodeDecodeError, ...
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise BusMessageError(key_or_type, f"cannot decode {len(payload)} bytes as {msgtype}: {reason}") from None
     bad = _non_finite_path(msg, "")
