@@ -30,3 +30,15 @@ def base_to_arm_plane(p_base_m: ArrayLike) -> NDArray[np.float64]:
     """Arm base frame point(s), shape (..., 3), to arm-plane (x, y), m. Drops the out-of-plane y."""
     p = np.asarray(p_base_m, dtype=float)
     return np.stack([p[..., 0], -p[..., 2]], axis=-1)
+
+
+def quat_wxyz_to_xyzw(q_wxyz: ArrayLike) -> tuple[float, float, float, float]:
+    """Quaternion order (w, x, y, z) -- MuJoCo, the controller -- to (x, y, z, w) -- ROS messages."""
+    w, x, y, z = (float(v) for v in np.asarray(q_wxyz, dtype=float).reshape(4))
+    return x, y, z, w
+
+
+def quat_xyzw_to_wxyz(q_xyzw: ArrayLike) -> tuple[float, float, float, float]:
+    """Quaternion order (x, y, z, w) -- ROS messages -- to (w, x, y, z)."""
+    x, y, z, w = (float(v) for v in np.asarray(q_xyzw, dtype=float).reshape(4))
+    return w, x, y, z

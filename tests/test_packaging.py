@@ -36,6 +36,8 @@ def test_wheel_contains_data_and_resolves_it(tmp_path: Path) -> None:
     for rel in tracked:
         assert f"aerial_tapearm/_data/{rel}" in names, rel
     assert "aerial_tapearm/py.typed" in names
+    msgs = [n for n in names if n.startswith("aerial_tapearm/bus/ros2/tapearm_msgs/msg/") and n.endswith(".msg")]
+    assert len(msgs) >= 5, msgs  # the project's ROS 2 message definitions travel with the wheel
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
     code = (

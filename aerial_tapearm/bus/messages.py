@@ -41,6 +41,7 @@ from aerial_tapearm.arm.driver import ArmState, Gripper, Mode
 from aerial_tapearm.bus import BusMessageError, keys
 from aerial_tapearm.control.flight import MountWrench, Setpoint, VehicleState
 from aerial_tapearm.control.rotation import quat_normalize, quat_to_matrix
+from aerial_tapearm.frames import quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -518,7 +519,7 @@ def odometry_msg(t_s: float, state: VehicleState) -> Any:
     v_body = r_world_body.T @ np.asarray(state.velocity_world_m_s, dtype=float)
     pose = msg_class("geometry_msgs/msg/Pose")(
         position=_vec3("geometry_msgs/msg/Point", state.position_world_m),
-        orientation=msg_class("geometry_msgs/msg/Quaternion")(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0])),
+        orientation=msg_class("geometry_msgs/msg/Quaternion")(**dict(zip("xyzw", quat_wxyz_to_xyzw(q)))),
     )
     twist = msg_class("geometry_msgs/msg/Twist")(linear=_vec3("geometry_msgs/msg/Vector3", v_body),
                                                  angular=_vec3("geometry_msgs/msg/Vector3", state.rates_body_rad_s))
@@ -537,7 +538,7 @@ def encode_odometry(t_s: float, state: VehicleState) -> bytes:
 def odometry_from_msg(msg: Any) -> tuple[float, VehicleState]:
     """``(t_s, VehicleState)`` from a ``nav_msgs/Odometry`` (body twist rotated back to a world velocity)."""
     o = msg.pose.pose.orientation
-    q = quat_normalize([o.w, o.x, o.y, o.z])
+    q = quat_normalize(quat_xyzw_to_wxyz([o.x, o.y, o.z, o.w]))
     v_world = quat_to_matrix(q) @ _arr(msg.twist.twist.linear)
     state = VehicleState.of(_arr(msg.pose.pose.position), v_world, q, _arr(msg.twist.twist.angular))
     return from_time(msg.header.stamp), state
