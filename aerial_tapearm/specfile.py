@@ -153,3 +153,29 @@ def load_section(cls: type[T], table: Any, path: object, prefix: str, provenance
             number = raw
         values[f.name] = check_number(path, key, number, dict(f.metadata))
     return cls(**values)
+
+
+def check_document(doc: dict[str, Any], path: object, schema: str, known_keys: set[str]) -> str:
+    """Check a data file's header: its schema, that every top-level key is known, and its name.
+
+    Args:
+        doc: The parsed TOML.
+        path: The file, for error messages.
+        schema: The schema string the file must declare.
+        known_keys: The top-level keys allowed.
+
+    Returns:
+        The document's ``name``.
+
+    Raises:
+        SpecError: naming the file and the key.
+    """
+    if doc.get("schema") != schema:
+        raise SpecError(path, "schema", f"must be {schema!r}, got {doc.get('schema')!r}")
+    for key in doc:
+        if key not in known_keys:
+            raise SpecError(path, key, f"unknown key; allowed: {', '.join(sorted(known_keys))}")
+    name = doc.get("name")
+    if not isinstance(name, str) or not name:
+        raise SpecError(path, "name", "must be a non-empty string")
+    return name

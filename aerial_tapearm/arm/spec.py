@@ -10,7 +10,7 @@ from typing import Any
 
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.resources import resolve_model_file
-from aerial_tapearm.specfile import Provenance, load_section, qfield, quantity, read_toml
+from aerial_tapearm.specfile import Provenance, check_document, load_section, qfield, quantity, read_toml
 
 SCHEMA = "tapearm.arm/1"
 DEFAULT_ARM = "pinched_tape_arm"
@@ -226,16 +226,7 @@ def arm_spec_from_dict(doc: dict[str, Any], path: str | Path = "<arm spec>") -> 
     Returns:
         The checked spec.
     """
-    schema = doc.get("schema")
-    if schema != SCHEMA:
-        raise SpecError(path, "schema", f"must be {SCHEMA!r}, got {schema!r}")
-    known = set(_SECTIONS) | {"schema", "name", "description"}
-    for key in doc:
-        if key not in known:
-            raise SpecError(path, key, f"unknown key; allowed: {', '.join(sorted(known))}")
-    name = doc.get("name")
-    if not isinstance(name, str) or not name:
-        raise SpecError(path, "name", "must be a non-empty string")
+    name = check_document(doc, path, SCHEMA, set(_SECTIONS) | {"schema", "name", "description"})
     prov: dict[str, Provenance] = {}
     sections = {}
     for sec, cls in _SECTIONS.items():

@@ -17,7 +17,7 @@ from typing import Any
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.resources import data_path
 from aerial_tapearm.sim.world_options import WorldOptions
-from aerial_tapearm.specfile import read_toml
+from aerial_tapearm.specfile import check_document, read_toml
 
 SCHEMA = "tapearm.scenario/1"
 
@@ -192,15 +192,7 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
         else:
             raise SpecError(path, "", "no such scenario file")
     doc = read_toml(p)
-    if doc.get("schema") != SCHEMA:
-        raise SpecError(p, "schema", f"must be {SCHEMA!r}, got {doc.get('schema')!r}")
-    allowed = {"schema", "name", "description", "vehicle", "seed", "world", "steps", "checks", "tags"}
-    for k in doc:
-        if k not in allowed:
-            raise SpecError(p, k, f"unknown key; allowed: {', '.join(sorted(allowed))}")
-    name = doc.get("name")
-    if not isinstance(name, str) or not name:
-        raise SpecError(p, "name", "must be a non-empty string")
+    name = check_document(doc, p, SCHEMA, {"schema", "name", "description", "vehicle", "seed", "world", "steps", "checks", "tags"})
     vehicle = doc.get("vehicle", "x500_tapearm")
     if not isinstance(vehicle, str):
         raise SpecError(p, "vehicle", "must be a vehicle name or path")

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 import aerial_tapearm.vehicle.spec as _generic
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.resources import resolve_model_file
-from aerial_tapearm.specfile import Provenance, load_section, qfield, read_toml
+from aerial_tapearm.specfile import Provenance, check_document, load_section, qfield, read_toml
 
 KIND = "quadrotor"
 ROTOR_COUNT = 4
@@ -286,18 +286,9 @@ def quadrotor_from_dict(doc: dict[str, Any], path: str | Path = "<vehicle spec>"
     Raises:
         SpecError: naming the file, the dotted key and the allowed range.
     """
-    schema = doc.get("schema")
-    if schema != _generic.SCHEMA:
-        raise SpecError(path, "schema", f"must be {_generic.SCHEMA!r}, got {schema!r}")
+    name = check_document(doc, path, _generic.SCHEMA, set(_SECTIONS) | {"schema", "name", "description", "kind", "arm", "physics"})
     if doc.get("kind") != KIND:
         raise SpecError(path, "kind", f"must be {KIND!r} for a quadrotor spec, got {doc.get('kind')!r}")
-    known = set(_SECTIONS) | {"schema", "name", "description", "kind", "arm", "physics"}
-    for key in doc:
-        if key not in known:
-            raise SpecError(path, key, f"unknown key; allowed: {', '.join(sorted(known))}")
-    name = doc.get("name")
-    if not isinstance(name, str) or not name:
-        raise SpecError(path, "name", "must be a non-empty string")
     arm_name = doc.get("arm")
     if not isinstance(arm_name, str) or not arm_name:
         raise SpecError(path, "arm", "must name an arm model (a folder in vehicles/ with an arm.toml)")

@@ -19,7 +19,7 @@ from typing import Any
 from aerial_tapearm.arm.spec import ArmSpec, load_arm_spec
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.resources import resolve_model_file
-from aerial_tapearm.specfile import Provenance, load_section, qfield, read_toml
+from aerial_tapearm.specfile import Provenance, check_document, load_section, qfield, read_toml
 
 SCHEMA = "tapearm.vehicle/1"
 DEFAULT_VEHICLE = "test_stand"
@@ -168,13 +168,7 @@ def stand_vehicle_spec(doc: dict[str, Any], path: str | Path = "<vehicle spec>")
     """
     kind = "test_stand"
     body_section, body_cls = "stand", TestStand
-    known = {"schema", "name", "description", "kind", "arm", "physics", "mount", body_section}
-    for key in doc:
-        if key not in known:
-            raise SpecError(path, key, f"unknown key; allowed: {', '.join(sorted(known))}")
-    name = doc.get("name")
-    if not isinstance(name, str) or not name:
-        raise SpecError(path, "name", "must be a non-empty string")
+    name = check_document(doc, path, SCHEMA, {"schema", "name", "description", "kind", "arm", "physics", "mount", body_section})
     arm_name = doc.get("arm")
     if not isinstance(arm_name, str) or not arm_name:
         raise SpecError(path, "arm", "must name an arm model (a folder in vehicles/ with an arm.toml)")
