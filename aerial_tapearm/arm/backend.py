@@ -107,6 +107,7 @@ class BackendUnavailable(UserError):
 _BACKENDS: dict[str, tuple[str, str, str]] = {
     "mock": ("aerial_tapearm.arm.backends.mock", "MockBackend", "aerial-tapearm"),
     "mujoco": ("aerial_tapearm.sim.arm_backend", "MujocoArmBackend", "mujoco"),
+    "bus": ("aerial_tapearm.nodes.bus_backend", "BusArmBackend", "eclipse-zenoh"),
 }
 
 
