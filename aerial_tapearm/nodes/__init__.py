@@ -1,7 +1,7 @@
 """The bus's nodes, one process each: the test-stand simulator (sim_stand), the arm driver (arm), their bus-backed arm backend (bus_backend).
 
 Run one with ``python -m aerial_tapearm.nodes.<name> --help``; each module has a ``main(argv) -> int``
-that tests call in-process or as a subprocess. The ``bus`` arm backend (:class:`~aerial_tapearm.nodes.bus_backend.BusArmBackend`) is registered in
+that tests call in-process or as a subprocess (the recorder, ``recorder``, lives here too). The ``bus`` arm backend (:class:`~aerial_tapearm.nodes.bus_backend.BusArmBackend`) is registered in
 :mod:`aerial_tapearm.arm.backend`'s table, so ``make_backend("bus", ...)`` works without importing this
 package first; it imports Zenoh only then.
 """

@@ -30,7 +30,14 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from aerial_tapearm.nodes.common import BusArgs, StatusPublisher, add_bus_arguments, parse, setup_logging, stop_event
+from aerial_tapearm.nodes.common import (
+    BusArgs,
+    StatusPublisher,
+    add_bus_arguments,
+    parse,
+    setup_logging,
+    stop_event,
+)
 
 NODE_ID = "arm"
 LOST_STATUS_PERIOD_S = 0.1
@@ -220,15 +227,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ns = parse(build_parser(), argv)
     log = setup_logging(ns.log_level, NODE_ID)
     stop = stop_event()
+    from aerial_tapearm.errors import UserError
+
     try:
         return run(ns, stop, log)
-    except Exception as exc:  # noqa: BLE001 - a user's mistake (bad id, endpoint, spec): one line
-        from aerial_tapearm.errors import UserError
-
-        if isinstance(exc, UserError):
-            log.error("%s", exc)
-            return 1
-        raise
+    except UserError as exc:  # a bad id, endpoint or spec: one line, no traceback
+        log.error("%s", exc)
+        return 1
 
 
 if __name__ == "__main__":

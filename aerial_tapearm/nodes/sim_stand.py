@@ -26,7 +26,14 @@ from typing import Any
 
 import numpy as np
 
-from aerial_tapearm.nodes.common import BusArgs, StatusPublisher, add_bus_arguments, parse, setup_logging, stop_event
+from aerial_tapearm.nodes.common import (
+    BusArgs,
+    StatusPublisher,
+    add_bus_arguments,
+    parse,
+    setup_logging,
+    stop_event,
+)
 
 NODE_ID = "sim"
 
@@ -103,8 +110,8 @@ def run(ns: argparse.Namespace, stop: threading.Event, log: logging.Logger) -> i
     backend = MujocoArmBackend(physics=phys, control_dt_s=ns.dt_s, step_physics=False)
     backend.configure(arm)  # checks dt against the physics step
     backend.activate()
-    substeps = int(round(ns.dt_s / phys.dt_s))
-    sync_every = max(1, int(round(0.005 / phys.dt_s)))
+    substeps = round(ns.dt_s / phys.dt_s)
+    sync_every = max(1, round(0.005 / phys.dt_s))
 
     session = bus.open()
     vk = keys.VehicleKeys(bus.vehicle_id)
@@ -160,10 +167,10 @@ def run(ns: argparse.Namespace, stop: threading.Event, log: logging.Logger) -> i
                     # every awaited node's ack N, and the actuator command tagged N when its publisher is awaited:
                     # the arm node publishes it before its ack, but the two may take different routes (a
                     # direct link and one brokered by another peer), so the ack alone does not prove it is here
-                    def complete() -> bool:
-                        if not all(inbox.acked.get(a, 0) >= tick for a in awaited):
+                    def complete(n: int = tick) -> bool:
+                        if not all(inbox.acked.get(a, 0) >= n for a in awaited):
                             return False
-                        return ns.actuators_from not in awaited or (inbox.actuators is not None and inbox.actuators[0] >= tick)
+                        return ns.actuators_from not in awaited or (inbox.actuators is not None and inbox.actuators[0] >= n)
 
                     while not complete():
                         if inbox.left and any(a in inbox.left for a in awaited):
@@ -216,15 +223,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ns = parse(build_parser(), argv)
     log = setup_logging(ns.log_level, NODE_ID)
     stop = stop_event()
+    from aerial_tapearm.errors import UserError
+
     try:
         return run(ns, stop, log)
-    except Exception as exc:  # noqa: BLE001 - a user's mistake (bad id, endpoint, spec): one line
-        from aerial_tapearm.errors import UserError
-
-        if isinstance(exc, UserError):
-            log.error("%s", exc)
-            return 1
-        raise
+    except UserError as exc:  # a bad id, endpoint or spec: one line, no traceback
+        log.error("%s", exc)
+        return 1
 
 
 if __name__ == "__main__":
