@@ -264,6 +264,22 @@ def cmd_run(args: argparse.Namespace) -> int:
     return worst
 
 
+NODES = {
+    "sim": "aerial_tapearm.nodes.sim_stand",
+    "arm": "aerial_tapearm.nodes.arm",
+    "recorder": "aerial_tapearm.nodes.recorder",
+}
+
+
+def cmd_node(args: argparse.Namespace) -> int:
+    """Run one bus node in this process (its own options follow its name; ``tapearm node NAME --help``)."""
+    import importlib
+
+    module = importlib.import_module(NODES[args.name])
+    code: int = module.main(list(args.rest))
+    return code
+
+
 def _print_run(s: dict[str, Any]) -> None:
     verdict = "PASSED" if s["passed"] else "FAILED"
     print(f"{s['scenario']}: {verdict}  ({s['sim_time_s']:.1f} s simulated, x{s['real_time_factor']:.1f} real time)")
@@ -299,6 +315,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-feedforward", action="store_true", help="turn off the mount-wrench feedforward to the attitude controller")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
+        "node",
+        help="run one node of the Zenoh bus: sim (the test stand's physics), arm (the arm driver), recorder (every key into MCAP)",
+        description="Run one node of the Zenoh bus. Each node's own options: tapearm node NAME --help.",
+    )
+    p.add_argument("name", choices=sorted(NODES), help="the node")
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="the node's own options (tapearm node NAME --help)")
+    p.set_defaults(func=cmd_node)
 
     p = sub.add_parser("fk", help="forward kinematics of a configuration")
     _add_common(p)

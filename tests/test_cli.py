@@ -128,3 +128,11 @@ def test_model_writes_mjcf_that_compiles(capsys: pytest.CaptureFixture[str], tmp
         model = mujoco.MjModel.from_xml_path(str(out))
         assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "pinch") >= 0
     assert main(["model", "--vehicle", "no_such_vehicle", "--out", str(tmp_path / "x.xml")]) == 2
+
+
+def test_node_subcommands_reach_each_node(capsys: pytest.CaptureFixture[str]) -> None:
+    for name in ("sim", "arm", "recorder"):
+        with pytest.raises(SystemExit) as info:
+            main(["node", name, "--help"])
+        assert info.value.code == 0
+        assert "--vehicle-id" in capsys.readouterr().out
