@@ -34,9 +34,7 @@ from aerial_tapearm.nodes.common import (
     BusArgs,
     StatusPublisher,
     add_bus_arguments,
-    parse,
-    setup_logging,
-    stop_event,
+    run_node,
 )
 
 NODE_ID = "arm"
@@ -224,16 +222,7 @@ def run(ns: argparse.Namespace, stop: threading.Event, log: logging.Logger) -> i
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the arm node; returns the exit code."""
-    ns = parse(build_parser(), argv)
-    log = setup_logging(ns.log_level, NODE_ID)
-    stop = stop_event()
-    from aerial_tapearm.errors import UserError
-
-    try:
-        return run(ns, stop, log)
-    except UserError as exc:  # a bad id, endpoint or spec: one line, no traceback
-        log.error("%s", exc)
-        return 1
+    return run_node(build_parser, run, NODE_ID, argv)
 
 
 if __name__ == "__main__":

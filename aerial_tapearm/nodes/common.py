@@ -125,3 +125,29 @@ class StatusPublisher:
 def parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argparse.Namespace:
     """Parse ``argv`` (None: ``sys.argv[1:]``)."""
     return parser.parse_args(None if argv is None else list(argv))
+
+
+EXIT_USER_ERROR = 2
+
+
+def run_node(
+    build_parser: Callable[[], argparse.ArgumentParser],
+    run: Callable[[argparse.Namespace, threading.Event, logging.Logger], int],
+    node_id: str,
+    argv: Sequence[str] | None,
+) -> int:
+    """The body of every node's ``main``: parse, set up logging and the stop event, run.
+
+    A user's mistake (a bad id, endpoint or spec) is one logged line and exit code 2, as for the
+    ``tapearm`` command line; ``run``'s own code is returned otherwise.
+    """
+    from aerial_tapearm.errors import UserError
+
+    ns = parse(build_parser(), argv)
+    log = setup_logging(ns.log_level, node_id)
+    stop = stop_event()
+    try:
+        return run(ns, stop, log)
+    except UserError as exc:
+        log.error("%s", exc)
+        return EXIT_USER_ERROR
