@@ -1,14 +1,31 @@
-"""The arm driver: one contract suite over every backend, and the driver's own rules (limits, redundancy, watchdog)."""
+"""The arm driver: one contract suite over every backend, and the driver's own rules (limits, redundancy, watchdog).
+
+The backends: ``mock`` and ``mujoco`` in process, and ``bus``: :class:`~aerial_tapearm.nodes.bus_backend.BusArmBackend`
+talking over real Zenoh on loopback (multicast and gossip scouting off, one explicit free ``tcp/127.0.0.1``
+port) to a fresh ``python -m aerial_tapearm.nodes.sim_stand`` subprocess per test, in lockstep: the test
+declares the ``arm`` liveliness token on the backend's session, so the sim awaits it, and every
+``driver.update`` consumes the sim's tick N and acks it, so the sim steps exactly one tick per update.
+The subprocess is killed in the fixture's teardown whatever the test did.
+"""
 
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from aerial_tapearm.arm.backend import BackendUnavailable, make_backend
+from aerial_tapearm.arm.backend import ArmBackend, BackendUnavailable, make_backend
 from aerial_tapearm.arm.driver import ArmDriver, CommandRefused, DriverConfig, Gripper, Mode
 from aerial_tapearm.arm.spec import ArmSpec
 from aerial_tapearm.arm.tape import bend_statics
@@ -20,17 +37,125 @@ def _backend_params() -> list:
     params = [pytest.param("mock", id="mock")]
     if importlib.util.find_spec("aerial_tapearm.sim.arm_backend") is not None:
         params.append(pytest.param("mujoco", id="mujoco"))
+        if importlib.util.find_spec("zenoh") is not None:
+            params.append(pytest.param("bus", id="bus"))
     return params
 
 
 # Tolerances per backend: the mock mirrors commands exactly, so lengths match to 1e-6 m, and its angle
 # is the commanded cable geometry's, which still carries the bend loop's decaying correction (0.05 deg);
 # MuJoCo is physics (drive servo stiffness, joint compliance, the loop's settling), see the backend.
+# The bus backend's other side is the sim_stand node, the same MuJoCo test stand (MujocoArmBackend on
+# vehicles/test_stand, the same arm spec, the same 10 ms tick), so it has MuJoCo's tolerances, no looser.
 TOL = {"mock": {"length_m": 1e-6, "theta_deg": 0.05}, "mujoco": {"length_m": 0.01, "theta_deg": 1.0}}
+TOL["bus"] = TOL["mujoco"]
+
+BUS_VEHICLE_ID = "driver_contract"
+BUS_START_S = 60.0  # longest wait for the sim node to start (imports, MuJoCo model) on a loaded machine, wall s
+BUS_WAIT_S = 20.0  # longest wall wait for one tick (the sim's ack timeout too): generous, nothing is timed by it
 
 
-def make_driver(name: str, spec: ArmSpec, **cfg) -> ArmDriver:
-    backend = make_backend(name, dt_s=DT_S) if name == "mock" else make_backend(name, control_dt_s=DT_S)
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class _SimStand:
+    """A lockstep ``sim_stand`` subprocess listening on ``endpoint`` only (it connects nowhere), output in a file."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        config = tmp_path / "sim.json5"  # the CLI cannot clear the default file's connect endpoint (7447): a file can
+        config.write_text(json.dumps({"mode": "peer", "connect": {"endpoints": []}, "listen": {"endpoints": [self.endpoint]},
+                                      "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}))
+        self.log_path = tmp_path / "sim.log"
+        self._log = self.log_path.open("w")
+        args = ["--vehicle-id", BUS_VEHICLE_ID, "--config", str(config), "--timing", "lockstep", "--await", "arm",
+                "--dt-s", str(DT_S), "--ack-timeout-s", str(BUS_WAIT_S), "--start-timeout-s", str(BUS_START_S)]
+        self.proc = subprocess.Popen([sys.executable, "-m", "aerial_tapearm.nodes.sim_stand", *args], stdout=self._log,
+                                     stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+
+    def output(self) -> str:
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text()
+
+    def wait_listening(self) -> None:
+        """Until the sim has opened its session (its first log line after that), so a peer can connect."""
+        t0 = time.monotonic()
+        while f"sim {BUS_VEHICLE_ID}: vehicle" not in self.output():
+            if self.proc.poll() is not None:
+                raise AssertionError(f"sim_stand exited ({self.proc.returncode}) before listening:\n{self.output()}")
+            if time.monotonic() - t0 > BUS_START_S:
+                raise AssertionError(f"sim_stand not listening after {BUS_START_S} s (wall):\n{self.output()}")
+            time.sleep(0.02)
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(10)
+        self._log.close()
+
+
+@pytest.fixture()
+def bus_backend(tmp_path: Path, arm_spec: ArmSpec) -> Iterator[ArmBackend]:
+    """A :class:`BusArmBackend` in lockstep with a fresh sim_stand subprocess, its first tick waiting; the process is always killed."""
+    from aerial_tapearm.bus.session import declare_alive
+
+    sim = _SimStand(tmp_path)
+    backend = token = None
+    try:
+        sim.wait_listening()
+        backend = make_backend("bus", vehicle_id=BUS_VEHICLE_ID, connect=[sim.endpoint], listen=[], ack_node="arm",
+                               read_timeout_s=BUS_WAIT_S, control_dt_s=DT_S)
+        backend.configure(arm_spec)  # subscribe first: the sim starts ticking when the token appears
+        # The token on the backend's own session (as the arm node does): its declaration follows the
+        # subscribers' on the one link, so the sim cannot publish tick 1 before they are there.
+        token = declare_alive(backend._session, BUS_VEHICLE_ID, "arm")
+        if backend.wait_tick(BUS_START_S) is None:
+            raise AssertionError(f"no tick from sim_stand within {BUS_START_S} s (wall):\n{sim.output()}")
+        yield backend
+        assert sim.proc.poll() is None, f"sim_stand exited ({sim.proc.returncode}) during the test:\n{sim.output()}"
+        sim.stop()
+        # Lockstep, one tick per update: no tick skipped or repeated, every actuator command applied at its
+        # own tick, and the sim stepped as many ticks as the driver answered (the last ack may have been in
+        # flight when SIGTERM came: one fewer).
+        lines = [json.loads(x) for x in sim.output().splitlines() if x.startswith('{"sim_summary"')]
+        assert lines, sim.output()
+        summary = lines[-1]["sim_summary"]
+        answered = backend.tick.tick
+        assert (backend.ticks_skipped, backend.ticks_stale, summary["stale_actuators"]) == (0, 0, 0), (summary, sim.output())
+        assert summary["ticks"] in (answered - 1, answered), (summary, answered)
+    finally:
+        sim.stop()
+        if token is not None:
+            token.undeclare()
+        if backend is not None:
+            backend.close()
+
+
+@pytest.fixture(params=_backend_params())
+def backend_name(request: pytest.FixtureRequest) -> str:
+    return request.param
+
+
+@pytest.fixture()
+def backend(backend_name: str, request: pytest.FixtureRequest) -> ArmBackend:
+    """The backend under test: a new one per test (for ``bus``, a new sim_stand process)."""
+    if backend_name == "bus":
+        return request.getfixturevalue("bus_backend")
+    return make_backend(backend_name, dt_s=DT_S) if backend_name == "mock" else make_backend(backend_name, control_dt_s=DT_S)
+
+
+def make_driver(backend: str | ArmBackend, spec: ArmSpec, **cfg) -> ArmDriver:
+    """An activated driver over ``backend`` (a backend, or the name of an in-process one), the watchdog off unless asked for."""
+    if isinstance(backend, str):
+        backend = make_backend(backend, dt_s=DT_S) if backend == "mock" else make_backend(backend, control_dt_s=DT_S)
     config = DriverConfig(**({"command_timeout_s": None} | cfg))
     driver = ArmDriver(spec, backend, config)
     driver.activate()
@@ -51,13 +176,8 @@ def settle(driver: ArmDriver, t_s: float) -> list:
     return [driver.update(DT_S) for _ in range(int(t_s / DT_S))]
 
 
-@pytest.fixture(params=_backend_params())
-def backend_name(request: pytest.FixtureRequest) -> str:
-    return request.param
-
-
-def test_activate_starts_holding_the_stowed_configuration(backend_name: str, arm_spec: ArmSpec) -> None:
-    d = make_driver(backend_name, arm_spec)
+def test_activate_starts_holding_the_stowed_configuration(backend_name: str, backend: ArmBackend, arm_spec: ArmSpec) -> None:
+    d = make_driver(backend, arm_spec)
     s = settle(d, 0.2)[-1]
     tol = TOL[backend_name]
     assert d.mode is Mode.HOLD
@@ -67,8 +187,8 @@ def test_activate_starts_holding_the_stowed_configuration(backend_name: str, arm
     assert all(math.isfinite(v) for v in (s.tip_x_m, s.tip_y_m, s.cable_left_m, s.cable_right_tension_n))
 
 
-def test_joint_move_arrives_within_rate_and_acceleration_limits(backend_name: str, arm_spec: ArmSpec) -> None:
-    d = make_driver(backend_name, arm_spec)
+def test_joint_move_arrives_within_rate_and_acceleration_limits(backend_name: str, backend: ArmBackend, arm_spec: ArmSpec) -> None:
+    d = make_driver(backend, arm_spec)
     goal = (0.5, 0.3, math.radians(20.0))
     d.command_joint(*goal)
     states = run_until_arrived(d, 30.0)
@@ -88,9 +208,9 @@ def test_joint_move_arrives_within_rate_and_acceleration_limits(backend_name: st
     assert rates[:, 2].max() <= math.radians(lim.bend_rate_max_deg_s) * 1.01
 
 
-def test_stationary_bend_point_keeps_l1(backend_name: str, arm_spec: ArmSpec) -> None:
+def test_stationary_bend_point_keeps_l1(backend_name: str, backend: ArmBackend, arm_spec: ArmSpec) -> None:
     """The paper's Fig. 7a: l2 shortens while l1 stays (within 5 mm, the issue's demonstration threshold)."""
-    d = make_driver(backend_name, arm_spec)
+    d = make_driver(backend, arm_spec)
     d.command_joint(0.4, 0.6, math.radians(15.0))
     run_until_arrived(d, 40.0)
     settle(d, 1.0)
@@ -101,9 +221,9 @@ def test_stationary_bend_point_keeps_l1(backend_name: str, arm_spec: ArmSpec) ->
     assert states[-1].l2_m == pytest.approx(0.25, abs=TOL[backend_name]["length_m"])
 
 
-def test_constant_theta_retraction(backend_name: str, arm_spec: ArmSpec) -> None:
+def test_constant_theta_retraction(backend_name: str, backend: ArmBackend, arm_spec: ArmSpec) -> None:
     """The paper's Fig. 6a: theta held at 22 deg (within 1.5 deg) while the tape retracts until l1 = l1_min."""
-    d = make_driver(backend_name, arm_spec)
+    d = make_driver(backend, arm_spec)
     d.command_joint(0.6, 0.3, math.radians(22.0))
     run_until_arrived(d, 40.0)
     settle(d, 1.5)
@@ -117,8 +237,8 @@ def test_constant_theta_retraction(backend_name: str, arm_spec: ArmSpec) -> None
     assert states[-1].l1_m == pytest.approx(arm_spec.geometry.l1_min_m, abs=TOL[backend_name]["length_m"] + 1e-3)
 
 
-def test_refused_commands_change_nothing(backend_name: str, arm_spec: ArmSpec) -> None:
-    d = make_driver(backend_name, arm_spec)
+def test_refused_commands_change_nothing(backend_name: str, backend: ArmBackend, arm_spec: ArmSpec) -> None:
+    d = make_driver(backend, arm_spec)
     before = settle(d, 0.1)[-1]
     for cmd, fragment in (
         (lambda: d.command_joint(0.5, 0.5, math.radians(54.0)), "hinge limit"),
@@ -135,8 +255,8 @@ def test_refused_commands_change_nothing(backend_name: str, arm_spec: ArmSpec) -
     assert after.reference_l2_m == pytest.approx(before.reference_l2_m)
 
 
-def test_watchdog_holds_on_stale_commands_and_resumes(backend_name: str, arm_spec: ArmSpec) -> None:
-    d = make_driver(backend_name, arm_spec, command_timeout_s=0.3)
+def test_watchdog_holds_on_stale_commands_and_resumes(backend_name: str, backend: ArmBackend, arm_spec: ArmSpec) -> None:
+    d = make_driver(backend, arm_spec, command_timeout_s=0.3)
     d.command_rates(0.05, 0.0, 0.0)
     states = settle(d, 1.5)
     assert "command_stale" in states[-1].faults
@@ -153,8 +273,8 @@ def test_watchdog_holds_on_stale_commands_and_resumes(backend_name: str, arm_spe
     assert s.reference_l1_m > stale_l1
 
 
-def test_stow_straightens_then_retracts(backend_name: str, arm_spec: ArmSpec) -> None:
-    d = make_driver(backend_name, arm_spec)
+def test_stow_straightens_then_retracts(backend_name: str, backend: ArmBackend, arm_spec: ArmSpec) -> None:
+    d = make_driver(backend, arm_spec)
     d.command_joint(0.5, 0.2, math.radians(-25.0))
     run_until_arrived(d, 30.0)
     d.stow()
@@ -169,8 +289,8 @@ def test_stow_straightens_then_retracts(backend_name: str, arm_spec: ArmSpec) ->
     assert abs(first_retract.reference_theta_rad) < 1e-9
 
 
-def test_gripper_commands_reach_the_backend(backend_name: str, arm_spec: ArmSpec) -> None:
-    d = make_driver(backend_name, arm_spec)
+def test_gripper_commands_reach_the_backend(backend_name: str, backend: ArmBackend, arm_spec: ArmSpec) -> None:
+    d = make_driver(backend, arm_spec)
     d.grab()
     s = settle(d, 0.5)[-1]
     assert s.gripper in (Gripper.CLOSED, Gripper.HOLDING)
