@@ -75,12 +75,18 @@ class GuardedSubscriber:
             What it raises is counted and logged, never propagated.
         log_interval_s: At most one log line per key and per this many seconds (wall clock), s.
         logger: Where to log (this module's logger by default).
+        raw_handler: If given, called instead of ``handler`` as ``raw_handler(key, msg, payload, received_ns)``
+            with the payload's bytes as they arrived and the wall-clock receive time in ns (a recorder).
     """
 
-    def __init__(self, session: zenoh.Session, key_expr: str, handler: Callable[[str, Any], None], *,
-                 log_interval_s: float = 10.0, logger: logging.Logger | None = None) -> None:
+    def __init__(self, session: zenoh.Session, key_expr: str, handler: Callable[[str, Any], None] | None = None, *,
+                 log_interval_s: float = 10.0, logger: logging.Logger | None = None,
+                 raw_handler: Callable[[str, Any, bytes, int], None] | None = None) -> None:
+        if handler is None and raw_handler is None:
+            raise ValueError("GuardedSubscriber needs a handler or a raw_handler")
         self.key_expr = key_expr
         self._handler = handler
+        self._raw_handler = raw_handler
         self._log_interval_s = float(log_interval_s)
         self._logger = logger or _log
         self._lock = threading.Lock()
@@ -91,6 +97,7 @@ class GuardedSubscriber:
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         # Zenoh's callback thread: nothing may escape from here.
+        received_ns = time.time_ns()
         key = "?"
         try:
             key = str(sample.key_expr)
@@ -102,7 +109,8 @@ class GuardedSubscriber:
                 if not ok:
                     raise BusMessageError(key, f"encoding {sample.encoding} is not {_CDR}", "wrong_type")
                 msgtype = msgtype_of(key)
-                msg = decode(msgtype, sample.payload.to_bytes(), schema=schema)
+                payload = sample.payload.to_bytes()
+                msg = decode(msgtype, payload, schema=schema)
             except (BusMessageError, BusConfigError) as exc:
                 kind = exc.kind if isinstance(exc, BusMessageError) else "wrong_type"
                 reason = exc.reason if isinstance(exc, BusMessageError) else str(exc)
@@ -113,7 +121,10 @@ class GuardedSubscriber:
             with self._lock:
                 c.accepted += 1
             try:
-                self._handler(key, msg)
+                if self._raw_handler is not None:
+                    self._raw_handler(key, msg, payload, received_ns)
+                elif self._handler is not None:
+                    self._handler(key, msg)
             except Exception as exc:  # noqa: BLE001 - the handler's bug is counted, not propagated
                 with self._lock:
                     c.callback_errors += 1

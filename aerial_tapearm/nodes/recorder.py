@@ -47,27 +47,6 @@ STATUS_PERIOD_S = 1.0
 _STOP = object()
 
 
-class _RawGuard(GuardedSubscriber):
-    """A guard whose handler also gets the sample's raw payload and its receive time (the bytes are recorded as they are)."""
-
-    def __init__(self, session: zenoh.Session, key_expr: str, on_raw: Any, **kwargs: Any) -> None:
-        self._current = threading.local()
-        self._on_raw = on_raw
-        super().__init__(session, key_expr, self._handle, **kwargs)
-
-    def _on_sample(self, sample: zenoh.Sample) -> None:
-        self._current.sample = sample
-        self._current.received_ns = time.time_ns()
-        try:
-            super()._on_sample(sample)
-        finally:
-            self._current.sample = None
-
-    def _handle(self, key: str, msg: Any) -> None:
-        sample = self._current.sample
-        self._on_raw(key, msg, sample.payload.to_bytes(), self._current.received_ns)
-
-
 def _stamp_ns(msg: Any) -> int | None:
     """The header stamp of a message in ns, or None when it has no header."""
     header = getattr(msg, "header", None)
@@ -102,7 +81,7 @@ class Recorder:
         self.writer = CdrMcapWriter(out)
         self._status_pub = declare_publisher(session, keys.key(keys.NODE_STATUS, self.vehicle_id, self.node_id))
         self._token = declare_alive(session, self.vehicle_id, self.node_id)
-        self.guard = _RawGuard(session, keys.pattern(vehicle_id=self.vehicle_id), self._on_message, logger=_log)
+        self.guard = GuardedSubscriber(session, keys.pattern(vehicle_id=self.vehicle_id), raw_handler=self._on_message, logger=_log)
 
     def _on_message(self, key: str, msg: Any, payload: bytes, received_ns: int) -> None:
         # Zenoh's thread: hand over and return; the main loop does the disk work.
