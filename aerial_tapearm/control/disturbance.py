@@ -162,5 +162,7 @@ def drag_force_world_n(drag: object, velocity_world_m_s: ArrayLike, air_velocity
     Returns:
         The force on the vehicle, applied at its centre of mass, shape (3,).
     """
-    v = np.asarray(velocity_world_m_s, dtype=float) - np.asarray(air_velocity_world_m_s, dtype=float)
-    return -(drag.linear_n_s_m * v + drag.quadratic_n_s2_m2 * np.linalg.norm(v) * v)  # type: ignore[attr-defined]
+    # plain floats: this runs at the flight controller's rate loop in the co-simulation
+    vx, vy, vz = (float(a) - float(b) for a, b in zip(velocity_world_m_s, air_velocity_world_m_s))  # type: ignore[call-overload]
+    k = -(drag.linear_n_s_m + drag.quadratic_n_s2_m2 * math.sqrt(vx * vx + vy * vy + vz * vz))  # type: ignore[attr-defined]
+    return np.array((k * vx, k * vy, k * vz))

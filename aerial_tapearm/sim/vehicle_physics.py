@@ -56,7 +56,8 @@ class QuadrotorPhysics:
         self._gyro = _sensor(model, "imu_gyro")
         carried = arm.arm_mass_kg  # what it carries for sure; a payload it picks up is left to the integrators
         self.controller = FlightController(spec, feedforward=world.feedforward, nominal_carried_mass_kg=carried)
-        dt = float(model.opt.timestep)
+        # the wind is sampled once per control() call, i.e. at the flight controller's rate loop
+        dt = float(model.opt.timestep) * spec.loop_divisors()["rate"]
         gust = None
         if world.gust_intensity_m_s > 0:
             sigma = world.gust_intensity_m_s
