@@ -36,6 +36,7 @@ from aerial_tapearm.arm.kinematics import cable_lengths_exact
 from aerial_tapearm.arm.spec import ArmSpec
 from aerial_tapearm.arm.tape import pair_ei_nm2, pair_linear_density_kg_m, pinched_joint_stiffness_nm_rad, subtended_angle_rad
 from aerial_tapearm.errors import SpecError
+from aerial_tapearm.sim.mjcf_text import merge_parts
 from aerial_tapearm.sim.mjcf_text import mjcf_number as _f
 from aerial_tapearm.sim.mjcf_text import mjcf_vector as _v
 
@@ -369,15 +370,7 @@ class ArmMjcf:
             parent: The body the arm base is fixed to.
         """
         parent.append(self.body)
-        defaults = root.find("default")
-        if defaults is None:
-            defaults = ET.SubElement(root, "default")
-        defaults.append(self.default)
-        for part in (self.custom, self.equality, self.tendon, self.actuator, self.sensor):
-            sec = root.find(part.tag)
-            if sec is None:
-                sec = ET.SubElement(root, part.tag)
-            sec.extend(list(part))
+        merge_parts(root, self.default, (self.custom, self.equality, self.tendon, self.actuator, self.sensor))
 
 
 def _defaults(spec: ArmSpec) -> ET.Element:

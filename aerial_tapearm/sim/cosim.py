@@ -20,9 +20,9 @@ from aerial_tapearm.arm.driver import ArmDriver, DriverConfig
 from aerial_tapearm.control.flight import MountWrench
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.frames import base_to_arm_plane
-from aerial_tapearm.sim.world_options import WorldOptions
 from aerial_tapearm.sim.arm_backend import MujocoArmBackend
 from aerial_tapearm.sim.physics import ArmPhysics
+from aerial_tapearm.sim.world_options import WorldOptions
 from aerial_tapearm.vehicle.spec import VehicleSpec, load_vehicle_spec
 
 CONTROL_DT_S = 0.01  # the arm driver's and the scenario's tick, s

@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from aerial_tapearm.arm.spec import ArmSpec
 from aerial_tapearm.errors import SpecError
+from aerial_tapearm.sim.mjcf_text import merge_parts, section
 from aerial_tapearm.sim.mjcf_text import mjcf_number as _f
 from aerial_tapearm.sim.mjcf_text import mjcf_vector as _v
 
@@ -127,20 +128,10 @@ class GripperMjcf:
         """
         tip.append(self.body)
         if contact_options:
-            opt = root.find("option")
-            if opt is None:
-                opt = ET.SubElement(root, "option")
+            opt = section(root, "option")
             opt.set("cone", CONE)
             opt.set("impratio", _f(IMPRATIO))
-        defaults = root.find("default")
-        if defaults is None:
-            defaults = ET.SubElement(root, "default")
-        defaults.append(self.default)
-        for part in (self.contact, self.equality, self.tendon, self.actuator, self.sensor):
-            sec = root.find(part.tag)
-            if sec is None:
-                sec = ET.SubElement(root, part.tag)
-            sec.extend(list(part))
+        merge_parts(root, self.default, (self.contact, self.equality, self.tendon, self.actuator, self.sensor))
 
 
 def _defaults(spec: ArmSpec, dt_s: float) -> ET.Element:

@@ -1,6 +1,9 @@
-"""Numbers as MJCF attribute text, shared by every MJCF generator."""
+"""Small helpers shared by every MJCF generator: numbers as attribute text, and merging parts into a scene."""
 
 from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable
 
 
 def mjcf_number(x: float) -> str:
@@ -11,3 +14,23 @@ def mjcf_number(x: float) -> str:
 def mjcf_vector(*xs: float) -> str:
     """Numbers as a space-separated MJCF vector."""
     return " ".join(mjcf_number(x) for x in xs)
+
+
+def section(root: ET.Element, tag: str) -> ET.Element:
+    """The ``<mujoco>`` root's section of a tag (``default``, ``tendon``, ...), created when missing."""
+    found = root.find(tag)
+    return found if found is not None else ET.SubElement(root, tag)
+
+
+def merge_parts(root: ET.Element, default: ET.Element, parts: Iterable[ET.Element]) -> None:
+    """Put a model part's default class and its section containers into a scene.
+
+    Args:
+        root: The scene's ``<mujoco>`` element.
+        default: A ``<default class=...>`` element, appended under the scene's ``<default>``.
+        parts: Containers (``<tendon>``, ``<actuator>``, ...) whose children go into the scene's
+            sections of the same tag.
+    """
+    section(root, "default").append(default)
+    for part in parts:
+        section(root, part.tag).extend(list(part))

@@ -14,9 +14,9 @@ from numpy.typing import NDArray
 from aerial_tapearm.control.disturbance import DrydenGust, Wind, drag_force_world_n
 from aerial_tapearm.control.flight import FlightController, MountWrench, VehicleState
 from aerial_tapearm.errors import SpecError
-from aerial_tapearm.sim.world_options import WorldOptions
 from aerial_tapearm.sim.physics import ArmPhysics
 from aerial_tapearm.sim.quadrotor_mjcf import ROTOR_NAMES, VEHICLE_BODY
+from aerial_tapearm.sim.world_options import WorldOptions
 from aerial_tapearm.vehicle.quadrotor import QuadrotorSpec, landed_com_height_m
 
 Array = NDArray[np.float64]
