@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from aerial_tapearm.arm.ik import family_l1_range_arrays, min_angle_arrays
 from aerial_tapearm.arm.kinematics import KinematicLimits
+from aerial_tapearm.arm.plots import save_figure
 
 
 @dataclass(frozen=True)
@@ -97,9 +98,4 @@ def plot_workspace(ws: WorkspaceMap, path: str | Path, title: str | None = None)
     ax.set_title(title or f"Workspace, max length {r:g} m: min |θ| contours, shading = l1 range of the family (m)")
     ax.title.set_fontsize(9)
     fig.colorbar(shade, ax=ax, label="l1 range reaching the point (m)", shrink=0.8)
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aerial_tapearm.arm.plots import save_figure
 from aerial_tapearm.scenario.checks import RunRecord
 
 
@@ -24,6 +25,15 @@ def _shade_steps(ax, rec: RunRecord) -> None:  # type: ignore[no-untyped-def]
     for i, (label, (a, b)) in enumerate(sorted(rec.steps.items(), key=lambda kv: kv[1][0])):
         if i % 2 == 0:
             ax.axvspan(a, b, color="0.94", zorder=0)
+
+
+def _finish(fig, axes, rec: RunRecord, path: Path) -> Path:  # type: ignore[no-untyped-def]
+    """Shade the steps, add the grid and the time axis, and write the figure."""
+    for a in axes:
+        _shade_steps(a, rec)
+        a.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    return save_figure(fig, path)
 
 
 def plot_run(rec: RunRecord, out_dir: str | Path, title: str) -> list[Path]:
@@ -48,15 +58,7 @@ def plot_run(rec: RunRecord, out_dir: str | Path, title: str) -> list[Path]:
         ax[1].legend(fontsize=7, ncol=3)
         ax[2].plot(t, c["position_error_m"], color="tab:red")
         ax[2].set_ylabel("position error (m)")
-        for a in ax:
-            _shade_steps(a, rec)
-            a.grid(alpha=0.3)
-        ax[-1].set_xlabel("time (s)")
-        fig.tight_layout()
-        p = out / "vehicle.png"
-        fig.savefig(p)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_finish(fig, ax, rec, out / "vehicle.png"))
 
     plt, fig, ax = _figure(3, f"{title}: arm")
     ax[0].plot(t, c["l1_m"], label="l1")
@@ -73,15 +75,7 @@ def plot_run(rec: RunRecord, out_dir: str | Path, title: str) -> list[Path]:
     ax[2].plot(t, c["tool_y_m"], label="tool y")
     ax[2].set_ylabel("arm plane (m)")
     ax[2].legend(fontsize=7)
-    for a in ax:
-        _shade_steps(a, rec)
-        a.grid(alpha=0.3)
-    ax[-1].set_xlabel("time (s)")
-    fig.tight_layout()
-    p = out / "arm.png"
-    fig.savefig(p)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(_finish(fig, ax, rec, out / "arm.png"))
 
     plt, fig, ax = _figure(2, f"{title}: wrench the arm puts on its mount (body frame)")
     for i, name in enumerate("xyz"):
@@ -91,26 +85,12 @@ def plot_run(rec: RunRecord, out_dir: str | Path, title: str) -> list[Path]:
     ax[1].set_ylabel("torque (N·m)")
     for a in ax:
         a.legend(fontsize=7, ncol=3)
-        _shade_steps(a, rec)
-        a.grid(alpha=0.3)
-    ax[-1].set_xlabel("time (s)")
-    fig.tight_layout()
-    p = out / "wrench.png"
-    fig.savefig(p)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(_finish(fig, ax, rec, out / "wrench.png"))
 
     plt, fig, ax = _figure(1, f"{title}: cable tensions")
     ax[0].plot(t, c["cable_left_tension_n"], label="left")
     ax[0].plot(t, c["cable_right_tension_n"], label="right")
     ax[0].set_ylabel("tension (N)")
-    ax[0].set_xlabel("time (s)")
     ax[0].legend(fontsize=7)
-    _shade_steps(ax[0], rec)
-    ax[0].grid(alpha=0.3)
-    fig.tight_layout()
-    p = out / "cables.png"
-    fig.savefig(p)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(_finish(fig, ax, rec, out / "cables.png"))
     return paths
