@@ -14,14 +14,13 @@ import socket
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 import zenoh
-from pycdr2 import IdlStruct
-from pycdr2.types import array, float64, int32, sequence, uint32
+from _pycdr2_types import PHeader, PJointState, POdometry, PTime, PWrenchStamped
 from rosbags.typesys import Stores, get_typestore
 
 from aerial_tapearm.arm.backend import ActuatorCommand, ArmMeasurement
@@ -182,86 +181,6 @@ def test_driver_command_modes_round_trip() -> None:
         tick, back = m.arm_command_from_msg(m.decode(keys.ARM_COMMAND, m.encode(keys.ARM_COMMAND, m.arm_command_to_msg(cmd, 1.0, 3))))
         assert (tick, back) == (3, cmd)
 
-
-# ----------------------------------------------------------------------------- an independent decoder
-@dataclass
-class PTime(IdlStruct, typename="builtin_interfaces::msg::Time"):
-    sec: int32
-    nanosec: uint32
-
-
-@dataclass
-class PHeader(IdlStruct, typename="std_msgs::msg::Header"):
-    stamp: PTime
-    frame_id: str
-
-
-@dataclass
-class PJointState(IdlStruct, typename="sensor_msgs::msg::JointState"):
-    header: PHeader
-    name: sequence[str]
-    position: sequence[float64]
-    velocity: sequence[float64]
-    effort: sequence[float64]
-
-
-@dataclass
-class PVector3(IdlStruct, typename="geometry_msgs::msg::Vector3"):
-    x: float64
-    y: float64
-    z: float64
-
-
-@dataclass
-class PWrench(IdlStruct, typename="geometry_msgs::msg::Wrench"):
-    force: PVector3
-    torque: PVector3
-
-
-@dataclass
-class PWrenchStamped(IdlStruct, typename="geometry_msgs::msg::WrenchStamped"):
-    header: PHeader
-    wrench: PWrench
-
-
-@dataclass
-class PQuaternion(IdlStruct, typename="geometry_msgs::msg::Quaternion"):
-    x: float64
-    y: float64
-    z: float64
-    w: float64
-
-
-@dataclass
-class PPose(IdlStruct, typename="geometry_msgs::msg::Pose"):
-    position: PVector3  # geometry_msgs/Point has the same layout
-    orientation: PQuaternion
-
-
-@dataclass
-class PPoseWithCovariance(IdlStruct, typename="geometry_msgs::msg::PoseWithCovariance"):
-    pose: PPose
-    covariance: array[float64, 36]
-
-
-@dataclass
-class PTwist(IdlStruct, typename="geometry_msgs::msg::Twist"):
-    linear: PVector3
-    angular: PVector3
-
-
-@dataclass
-class PTwistWithCovariance(IdlStruct, typename="geometry_msgs::msg::TwistWithCovariance"):
-    twist: PTwist
-    covariance: array[float64, 36]
-
-
-@dataclass
-class POdometry(IdlStruct, typename="nav_msgs::msg::Odometry"):
-    header: PHeader
-    child_frame_id: str
-    pose: PPoseWithCovariance
-    twist: PTwistWithCovariance
 
 
 def test_independent_decoder_reads_rosbags_bytes() -> None:

@@ -25,9 +25,8 @@ from typing import Any
 import numpy as np
 import pytest
 import zenoh
+from _pycdr2_types import PJointState
 from mcap.reader import make_reader
-from pycdr2 import IdlStruct
-from pycdr2.types import float64, int32, sequence, uint32
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from aerial_tapearm.arm.driver import ArmState, Gripper, Mode
@@ -191,28 +190,6 @@ def file_typestore(schemas: dict[str, bytes]):
     return store
 
 
-# ----------------------------------------------------------------------------- pycdr2 types
-@dataclass
-class RTime(IdlStruct, typename="builtin_interfaces::msg::Time"):
-    sec: int32
-    nanosec: uint32
-
-
-@dataclass
-class RHeader(IdlStruct, typename="std_msgs::msg::Header"):
-    stamp: RTime
-    frame_id: str
-
-
-@dataclass
-class RJointState(IdlStruct, typename="sensor_msgs::msg::JointState"):
-    header: RHeader
-    name: sequence[str]
-    position: sequence[float64]
-    velocity: sequence[float64]
-    effort: sequence[float64]
-
-
 # ----------------------------------------------------------------------------- tests
 def test_sigterm_records_everything(bus: Bus, tmp_path: Path) -> None:
     out = tmp_path / "run.mcap"
@@ -269,7 +246,7 @@ def test_sigterm_records_everything(bus: Bus, tmp_path: Path) -> None:
     assert col[k.arm_wrench] == (n_tick + 1, n_tick, 0, 1), col[k.arm_wrench]
 
     # An independent decoder (pycdr2) reads a recorded JointState.
-    rec_js = RJointState.deserialize(by_topic[k.arm_joint_states][42].data)
+    rec_js = PJointState.deserialize(by_topic[k.arm_joint_states][42].data)
     want = tick_messages(42)[k.arm_joint_states]
     assert (rec_js.header.stamp.sec, rec_js.header.stamp.nanosec, rec_js.header.frame_id) == (0, 420_000_000, "arm_plane")
     assert rec_js.name == ["l1", "l2", "theta", "gripper"]
