@@ -42,3 +42,54 @@ def quat_xyzw_to_wxyz(q_xyzw: ArrayLike) -> tuple[float, float, float, float]:
     """Quaternion order (x, y, z, w) -- ROS messages -- to (w, x, y, z)."""
     x, y, z, w = (float(v) for v in np.asarray(q_xyzw, dtype=float).reshape(4))
     return w, x, y, z
+
+
+def body_to_world_t(q_wxyz: tuple[float, float, float, float], v_body: tuple[float, float, float]) -> tuple[float, float, float]:
+    """A body-frame vector in the world frame, R(q) v, on plain floats (the quaternion is normalized first).
+
+    The one conversion of a body velocity (``nav_msgs/Odometry``'s twist, REP-105) to the world that the
+    flight controller and the scenario use, in process and on the bus alike.
+
+    Args:
+        q_wxyz: Orientation, body to world, (w, x, y, z) (need not be exactly unit).
+        v_body: The vector in the body frame (FLU), any unit.
+
+    Returns:
+        The vector in the world frame (ENU-like), same unit.
+    """
+    w, x, y, z = q_wxyz
+    n = (w * w + x * x + y * y + z * z) ** 0.5
+    w, x, y, z = w / n, x / n, y / n, z / n
+    a, b, c = v_body
+    return (
+        (1 - 2 * (y * y + z * z)) * a + 2 * (x * y - w * z) * b + 2 * (x * z + w * y) * c,
+        2 * (x * y + w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z - w * x) * c,
+        2 * (x * z - w * y) * a + 2 * (y * z + w * x) * b + (1 - 2 * (x * x + y * y)) * c,
+    )
+
+
+def roll_pitch_tilt_deg(q_wxyz: ArrayLike) -> tuple[float, float, float]:
+    """Roll, pitch (ZYX Euler angles) and tilt (angle of body z from world vertical) of an orientation, deg."""
+    import math
+
+    w, x, y, z = (float(v) for v in np.asarray(q_wxyz, dtype=float).reshape(4))
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    zz = 1 - 2 * (x * x + y * y)
+    tilt = math.acos(max(-1.0, min(1.0, zz)))
+    return math.degrees(roll), math.degrees(pitch), math.degrees(tilt)
+
+
+def world_to_base_t(p_world_m: ArrayLike, base_position_world_m: ArrayLike, base_quat_wxyz: ArrayLike) -> NDArray[np.float64]:
+    """A world point in a body frame given that body's pose (position, orientation body to world), m."""
+    w, x, y, z = (float(v) for v in np.asarray(base_quat_wxyz, dtype=float).reshape(4))
+    n = (w * w + x * x + y * y + z * z) ** 0.5
+    w, x, y, z = w / n, x / n, y / n, z / n
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    return r.T @ (np.asarray(p_world_m, dtype=float) - np.asarray(base_position_world_m, dtype=float))

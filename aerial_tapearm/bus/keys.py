@@ -95,6 +95,7 @@ VEHICLE_SETPOINT = "vehicle/setpoint"
 VEHICLE_ACTUATORS = "vehicle/actuators"
 SIM_CLOCK = "sim/clock"
 SIM_TICK = "sim/tick"
+SIM_GROUND_TRUTH = "sim/ground_truth"
 SIM_ACK = "sim/ack"
 NODE_STATUS = "status"
 NODE_ALIVE = "alive"
@@ -103,17 +104,18 @@ TOPICS: dict[str, Topic] = {
     t.name: t
     for t in (
         Topic(ARM_JOINT_STATES, "sensor_msgs/msg/JointState", STATE, rate="every control tick (100 Hz)"),
-        Topic(ARM_WRENCH, "geometry_msgs/msg/WrenchStamped", LOCKSTEP, rate="every control tick"),
+        Topic(ARM_WRENCH, "geometry_msgs/msg/WrenchStamped", LOCKSTEP, rate="every sim tick"),
         Topic(ARM_COMMAND, "tapearm_msgs/msg/ArmCommand", COMMAND, rate="on demand (<= 100 Hz)"),
         Topic(ARM_STATUS, "tapearm_msgs/msg/ArmStatus", STATE, rate="every control tick"),
         Topic(ARM_ACTUATORS, "tapearm_msgs/msg/ActuatorCommand", LOCKSTEP, rate="every control tick"),
         Topic(ARM_MEASUREMENT, "tapearm_msgs/msg/ArmMeasurement", LOCKSTEP, rate="every control tick"),
-        Topic(VEHICLE_ODOMETRY, "nav_msgs/msg/Odometry", LOCKSTEP, rate="every control tick"),
+        Topic(VEHICLE_ODOMETRY, "nav_msgs/msg/Odometry", LOCKSTEP, rate="every sim tick (the vehicle's rate-loop period)"),
         Topic(VEHICLE_SETPOINT, "tapearm_msgs/msg/VehicleSetpoint", COMMAND, rate="on demand (<= 100 Hz)"),
-        Topic(VEHICLE_ACTUATORS, "tapearm_msgs/msg/RotorCommand", LOCKSTEP, rate="every control tick"),
+        Topic(VEHICLE_ACTUATORS, "tapearm_msgs/msg/RotorCommand", LOCKSTEP, rate="every sim tick"),
         Topic(SIM_CLOCK, "rosgraph_msgs/msg/Clock", LOCKSTEP, rate="every control tick"),
-        Topic(SIM_TICK, "tapearm_msgs/msg/SimTick", LOCKSTEP, rate="every control tick"),
-        Topic(SIM_ACK, "tapearm_msgs/msg/TickAck", LOCKSTEP, per_node=True, rate="every control tick, per node"),
+        Topic(SIM_TICK, "tapearm_msgs/msg/SimTick", LOCKSTEP, rate="every sim tick (the control tick; a flying vehicle's rate-loop period)"),
+        Topic(SIM_GROUND_TRUTH, "tapearm_msgs/msg/SimGroundTruth", LOCKSTEP, rate="every control tick"),
+        Topic(SIM_ACK, "tapearm_msgs/msg/TickAck", LOCKSTEP, per_node=True, rate="every tick that awaits the node"),
         Topic(NODE_STATUS, "tapearm_msgs/msg/NodeStatus", STATUS, per_node=True, rate="1 Hz, per node"),
         Topic(NODE_ALIVE, "", STATUS, per_node=True, rate="liveliness token, per node"),
     )
@@ -331,6 +333,11 @@ class VehicleKeys:
     def sim_tick(self) -> str:
         """``.../sim/tick``."""
         return key(SIM_TICK, self.vehicle_id)
+
+    @property
+    def sim_ground_truth(self) -> str:
+        """``.../sim/ground_truth``."""
+        return key(SIM_GROUND_TRUTH, self.vehicle_id)
 
     def ack(self, node_id: str) -> str:
         """``.../sim/ack/<node_id>``: a node's reply to a tick."""

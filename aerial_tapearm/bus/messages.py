@@ -28,7 +28,6 @@ import dataclasses
 import functools
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from importlib import resources
 from typing import TYPE_CHECKING, Any
 
@@ -36,17 +35,20 @@ import numpy as np
 from numpy.typing import ArrayLike
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from aerial_tapearm import timebase
 from aerial_tapearm.arm.backend import ActuatorCommand, ArmMeasurement
+from aerial_tapearm.arm.commander import COMMAND_MODES, DriverCommand
 from aerial_tapearm.arm.driver import ArmState, Gripper, Mode
 from aerial_tapearm.bus import BusMessageError, keys
 from aerial_tapearm.control.flight import MountWrench, Setpoint, VehicleState
 from aerial_tapearm.control.rotation import quat_normalize, quat_to_matrix
+from aerial_tapearm.control.vehicle_control import VehicleSample
 from aerial_tapearm.frames import quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
+from aerial_tapearm.truth import GroundTruth
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
-    from aerial_tapearm.arm.driver import ArmDriver
 
 STORE = Stores.ROS2_HUMBLE
 PROJECT_PACKAGE = "tapearm_msgs"
@@ -60,7 +62,6 @@ ARM_PLANE_FRAME = "arm_plane"
 
 _MODES = {m: i for i, m in enumerate((Mode.IDLE, Mode.HOLD, Mode.MOVE, Mode.RATE))}
 _GRIPPERS = {g: i for i, g in enumerate((Gripper.OPEN, Gripper.CLOSED, Gripper.HOLDING))}
-COMMAND_MODES = ("joint", "task", "rates", "grab", "release", "stow", "hold", "keepalive")
 
 
 # ----------------------------------------------------------------------------- the type store
@@ -252,6 +253,7 @@ _CHECKS: dict[str, Callable[[Any], tuple[str, str] | None]] = {
     "tapearm_msgs/msg/ArmCommand": _enum_check("mode", len(COMMAND_MODES)),
     "tapearm_msgs/msg/ArmStatus": _enum_check("mode", len(_MODES), _check_arm_status),
     "tapearm_msgs/msg/SimTick": _enum_check("mode", 2),
+    "tapearm_msgs/msg/SimGroundTruth": _frame_check(WORLD_FRAME),
     "tapearm_msgs/msg/VehicleSetpoint": _frame_check(WORLD_FRAME),
     "tapearm_msgs/msg/NodeStatus": _check_node_status,
 }
@@ -262,14 +264,13 @@ def to_time(t_s: float) -> Any:
     """Seconds to ``builtin_interfaces/Time`` (sec, nanosec), rounded to the nanosecond."""
     if not math.isfinite(t_s):
         raise BusMessageError("builtin_interfaces/msg/Time", f"time {t_s} is not finite", "non_finite")
-    total_ns = round(t_s * 1e9)
-    sec, nanosec = divmod(total_ns, 1_000_000_000)
-    return msg_class("builtin_interfaces/msg/Time")(sec=int(sec), nanosec=int(nanosec))
+    sec, nanosec = timebase.split_ns(timebase.to_ns(t_s))
+    return msg_class("builtin_interfaces/msg/Time")(sec=sec, nanosec=nanosec)
 
 
 def from_time(stamp: Any) -> float:
-    """``builtin_interfaces/Time`` to seconds."""
-    return stamp.sec + stamp.nanosec * 1e-9
+    """``builtin_interfaces/Time`` to seconds (:func:`aerial_tapearm.timebase.from_sec_nanosec`)."""
+    return timebase.from_sec_nanosec(stamp.sec, stamp.nanosec)
 
 
 def header(t_s: float, frame_id: str = "") -> Any:
@@ -397,74 +398,11 @@ def arm_measurement_from_msg(msg: Any) -> tuple[int, ArmMeasurement]:
     return int(msg.tick), ArmMeasurement(**values)
 
 
-@dataclass(frozen=True)
-class DriverCommand:
-    """One command to the arm driver, as ``arm/command`` carries it.
-
-    Build one with the class methods; :meth:`apply_to` calls the matching :class:`ArmDriver` method.
-
-    Attributes:
-        mode: One of :data:`COMMAND_MODES`.
-        l1_m, l2_m, theta_rad: Joint goal (``joint``); ``l1_m``/``theta_rad`` also constrain ``task`` when given.
-        duration_s: ``joint``: take at least this long, s (None: as fast as allowed).
-        x_m, y_m: ``task``: tool-point target in the arm plane, m.
-        l1_rate_m_s, l2_rate_m_s, theta_rate_rad_s: ``rates``.
-    """
-
-    mode: str
-    l1_m: float | None = None
-    l2_m: float | None = None
-    theta_rad: float | None = None
-    duration_s: float | None = None
-    x_m: float = 0.0
-    y_m: float = 0.0
-    l1_rate_m_s: float = 0.0
-    l2_rate_m_s: float = 0.0
-    theta_rate_rad_s: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.mode not in COMMAND_MODES:
-            raise BusMessageError(keys.ARM_COMMAND, f"mode {self.mode!r} is not one of {', '.join(COMMAND_MODES)}")
-
-    @classmethod
-    def joint(cls, l1_m: float, l2_m: float, theta_rad: float, duration_s: float | None = None) -> DriverCommand:
-        """Move to a configuration."""
-        return cls("joint", l1_m=l1_m, l2_m=l2_m, theta_rad=theta_rad, duration_s=duration_s)
-
-    @classmethod
-    def task(cls, x_m: float, y_m: float, l1_m: float | None = None, theta_rad: float | None = None) -> DriverCommand:
-        """Move the tool point to (x, y) in the arm plane."""
-        return cls("task", x_m=x_m, y_m=y_m, l1_m=l1_m, theta_rad=theta_rad)
-
-    @classmethod
-    def rates(cls, l1_rate_m_s: float, l2_rate_m_s: float, theta_rate_rad_s: float) -> DriverCommand:
-        """Follow rates."""
-        return cls("rates", l1_rate_m_s=l1_rate_m_s, l2_rate_m_s=l2_rate_m_s, theta_rate_rad_s=theta_rate_rad_s)
-
-    @classmethod
-    def simple(cls, mode: str) -> DriverCommand:
-        """``grab``, ``release``, ``stow``, ``hold`` or ``keepalive``."""
-        if mode in ("joint", "task", "rates"):
-            raise BusMessageError(keys.ARM_COMMAND, f"mode {mode!r} needs its values: use DriverCommand.{mode}()")
-        return cls(mode)
-
-    def apply_to(self, driver: ArmDriver) -> None:
-        """Call the driver method this command stands for (it may raise the driver's ``CommandRefused``)."""
-        if self.mode == "joint":
-            assert self.l1_m is not None and self.l2_m is not None and self.theta_rad is not None
-            driver.command_joint(self.l1_m, self.l2_m, self.theta_rad, self.duration_s)
-        elif self.mode == "task":
-            driver.command_task(self.x_m, self.y_m, self.l1_m, self.theta_rad)
-        elif self.mode == "rates":
-            driver.command_rates(self.l1_rate_m_s, self.l2_rate_m_s, self.theta_rate_rad_s)
-        else:
-            getattr(driver, self.mode)()
-
-
-def arm_command_to_msg(command: DriverCommand, t_s: float, tick: int = 0) -> Any:
-    """``tapearm_msgs/ArmCommand`` of a :class:`DriverCommand`."""
+def arm_command_to_msg(command: DriverCommand, t_s: float, tick: int = 0, tick_index: int = 0, tick_count: int = 1) -> Any:
+    """``tapearm_msgs/ArmCommand`` of a :class:`DriverCommand`: command ``tick_index`` of the ``tick_count`` tagged ``tick``."""
     return msg_class("tapearm_msgs/msg/ArmCommand")(
-        header=header(t_s, ARM_PLANE_FRAME), tick=int(tick), mode=COMMAND_MODES.index(command.mode),
+        header=header(t_s, ARM_PLANE_FRAME), tick=int(tick), tick_index=int(tick_index), tick_count=int(tick_count),
+        mode=COMMAND_MODES.index(command.mode),
         l1_m=float(command.l1_m or 0.0), l2_m=float(command.l2_m or 0.0), theta_rad=float(command.theta_rad or 0.0),
         duration_s=float(command.duration_s or 0.0), x_m=float(command.x_m), y_m=float(command.y_m),
         use_l1=command.mode == "task" and command.l1_m is not None,
@@ -544,10 +482,10 @@ def odometry_from_msg(msg: Any) -> tuple[float, VehicleState]:
     return from_time(msg.header.stamp), state
 
 
-def setpoint_to_msg(t_s: float, setpoint: Setpoint, tick: int = 0) -> Any:
-    """``tapearm_msgs/VehicleSetpoint`` of a :class:`Setpoint` (world frame)."""
+def setpoint_to_msg(t_s: float, setpoint: Setpoint, tick: int = 0, motors_enabled: bool = True) -> Any:
+    """``tapearm_msgs/VehicleSetpoint`` of a :class:`Setpoint` (world frame) and the motor enable."""
     return msg_class("tapearm_msgs/msg/VehicleSetpoint")(
-        header=header(t_s, WORLD_FRAME), tick=int(tick),
+        header=header(t_s, WORLD_FRAME), tick=int(tick), motors_enabled=bool(motors_enabled),
         position=_vec3("geometry_msgs/msg/Point", setpoint.position_world_m), yaw_rad=float(setpoint.yaw_rad),
         velocity=_vec3("geometry_msgs/msg/Vector3", setpoint.velocity_world_m_s),
         acceleration=_vec3("geometry_msgs/msg/Vector3", setpoint.accel_world_m_s2),
@@ -558,6 +496,65 @@ def setpoint_from_msg(msg: Any) -> tuple[float, Setpoint]:
     """``(t_s, Setpoint)`` from a ``tapearm_msgs/VehicleSetpoint``."""
     sp = Setpoint(_arr(msg.position), float(msg.yaw_rad), _arr(msg.velocity), _arr(msg.acceleration))
     return from_time(msg.header.stamp), sp
+
+
+def odometry_of_sample(t_s: float, sample: VehicleSample) -> Any:
+    """``nav_msgs/Odometry`` of a :class:`VehicleSample`, the sensors' values as they are (no renormalizing, no rotation):
+    pose in ``world``, twist in ``base_link`` (REP-105)."""
+    w, x, y, z = sample.quat_wxyz
+    pose = msg_class("geometry_msgs/msg/Pose")(
+        position=_vec3("geometry_msgs/msg/Point", sample.position_world_m),
+        orientation=msg_class("geometry_msgs/msg/Quaternion")(x=float(x), y=float(y), z=float(z), w=float(w)),
+    )
+    twist = msg_class("geometry_msgs/msg/Twist")(linear=_vec3("geometry_msgs/msg/Vector3", sample.velocity_body_m_s),
+                                                 angular=_vec3("geometry_msgs/msg/Vector3", sample.rates_body_rad_s))
+    return msg_class("nav_msgs/msg/Odometry")(
+        header=header(t_s, WORLD_FRAME), child_frame_id=BODY_FRAME,
+        pose=msg_class("geometry_msgs/msg/PoseWithCovariance")(pose=pose, covariance=np.zeros(36)),
+        twist=msg_class("geometry_msgs/msg/TwistWithCovariance")(twist=twist, covariance=np.zeros(36)),
+    )
+
+
+def sample_of_odometry(msg: Any) -> tuple[float, VehicleSample]:
+    """``(t_s, VehicleSample)`` from a ``nav_msgs/Odometry`` (the inverse of :func:`odometry_of_sample`, bit for bit)."""
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    v, w = msg.twist.twist.linear, msg.twist.twist.angular
+    sample = VehicleSample((float(p.x), float(p.y), float(p.z)), (float(v.x), float(v.y), float(v.z)),
+                           (float(o.w), float(o.x), float(o.y), float(o.z)), (float(w.x), float(w.y), float(w.z)))
+    return from_time(msg.header.stamp), sample
+
+
+def ground_truth_to_msg(t_s: float, truth: GroundTruth, tick: int = 0) -> Any:
+    """``tapearm_msgs/SimGroundTruth`` of a :class:`GroundTruth` (payload fields 0 without a payload)."""
+    pp = truth.payload_position_world_m if truth.has_payload else (0.0, 0.0, 0.0)
+    pg = truth.payload_grasp_point_world_m if truth.has_payload else (0.0, 0.0, 0.0)
+    w, x, y, z = truth.arm_base_quat_wxyz
+    base = msg_class("geometry_msgs/msg/Pose")(
+        position=_vec3("geometry_msgs/msg/Point", truth.arm_base_position_world_m),
+        orientation=msg_class("geometry_msgs/msg/Quaternion")(x=float(x), y=float(y), z=float(z), w=float(w)),
+    )
+    return msg_class("tapearm_msgs/msg/SimGroundTruth")(
+        header=header(t_s, WORLD_FRAME), tick=int(tick), vehicle_on_ground=bool(truth.vehicle_on_ground),
+        has_payload=bool(truth.has_payload), payload_position=_vec3("geometry_msgs/msg/Point", pp),
+        payload_grasp_point=_vec3("geometry_msgs/msg/Point", pg), payload_held=bool(truth.payload_held),
+        arm_lowest_z_m=float(truth.arm_lowest_z_m), arm_ground_contacts=int(truth.arm_ground_contacts), arm_base=base,
+    )
+
+
+def ground_truth_from_msg(msg: Any) -> tuple[int, GroundTruth]:
+    """``(tick, GroundTruth)`` from a ``tapearm_msgs/SimGroundTruth`` (NaN payload fields without a payload)."""
+    def v3(v: Any) -> tuple[float, float, float]:
+        return (float(v.x), float(v.y), float(v.z))
+
+    nan3 = (math.nan, math.nan, math.nan)
+    o = msg.arm_base.orientation
+    return int(msg.tick), GroundTruth(
+        vehicle_on_ground=bool(msg.vehicle_on_ground), has_payload=bool(msg.has_payload),
+        payload_position_world_m=v3(msg.payload_position) if msg.has_payload else nan3,
+        payload_grasp_point_world_m=v3(msg.payload_grasp_point) if msg.has_payload else nan3,
+        payload_held=bool(msg.payload_held), arm_lowest_z_m=float(msg.arm_lowest_z_m), arm_ground_contacts=int(msg.arm_ground_contacts),
+        arm_base_position_world_m=v3(msg.arm_base.position), arm_base_quat_wxyz=(float(o.w), float(o.x), float(o.y), float(o.z)),
+    )
 
 
 def rotor_command_msg(t_s: float, thrust_n: ArrayLike, tick: int = 0) -> Any:
@@ -577,12 +574,14 @@ def encode_clock(t_s: float) -> bytes:
     return encode(keys.SIM_CLOCK, clock_msg(t_s))
 
 
-def tick_msg(tick: int, t_s: float, dt_s: float, awaited: list[str] | tuple[str, ...], realtime: bool = False) -> Any:
-    """``tapearm_msgs/SimTick``: tick ``tick`` at simulation time ``t_s``; the sim steps ``dt_s`` after the acks of ``awaited``."""
+def tick_msg(tick: int, t_s: float, dt_s: float, awaited: list[str] | tuple[str, ...], realtime: bool = False, control_dt_s: float | None = None) -> Any:
+    """``tapearm_msgs/SimTick``: tick ``tick`` at simulation time ``t_s``; the sim steps ``dt_s`` after the acks of ``awaited``.
+
+    ``control_dt_s`` is the period of the control ticks (``dt_s`` when every tick is one)."""
     cls = msg_class("tapearm_msgs/msg/SimTick")
     for node in awaited:
         keys.check_id(node, "node_id")
-    return cls(header=header(t_s), tick=int(tick), dt_s=float(dt_s),
+    return cls(header=header(t_s), tick=int(tick), dt_s=float(dt_s), control_dt_s=float(dt_s if control_dt_s is None else control_dt_s),
                mode=cls.MODE_REALTIME if realtime else cls.MODE_LOCKSTEP, awaited=list(awaited))
 
 

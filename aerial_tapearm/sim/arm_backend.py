@@ -19,6 +19,7 @@ from aerial_tapearm.arm.backend import ActuatorCommand, ArmBackend, ArmMeasureme
 from aerial_tapearm.arm.spec import ArmSpec
 from aerial_tapearm.errors import TapeArmError
 from aerial_tapearm.sim.physics import ArmPhysics
+from aerial_tapearm.timebase import quantize_s
 
 
 class GripperPort(Protocol):
@@ -86,7 +87,7 @@ class MujocoArmBackend(ArmBackend):
         phys = self.physics
         if phys is None:
             raise TapeArmError("mujoco arm backend: read() before configure()")
-        t, l1, l2, th = phys.time_s, phys.l1_m, phys.l2_m, phys.theta_rad
+        t, l1, l2, th = quantize_s(phys.time_s), phys.l1_m, phys.l2_m, phys.theta_rad  # the clock a message header carries
         rates = (phys.l1_rate_m_s, phys.l2_rate_m_s, phys.theta_rate_rad_s)
         cl, cr = phys.cable_lengths_m
         tl, tr = phys.cable_tensions_n

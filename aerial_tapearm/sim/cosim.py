@@ -10,6 +10,8 @@ co-simulation steps, not the backend).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -18,13 +20,17 @@ import numpy as np
 
 from aerial_tapearm.arm.driver import ArmDriver, DriverConfig
 from aerial_tapearm.control.flight import MountWrench
+from aerial_tapearm.control.vehicle_control import VehicleControl, VehicleSample
 from aerial_tapearm.errors import SpecError
-from aerial_tapearm.frames import base_to_arm_plane
+from aerial_tapearm.frames import base_to_arm_plane, roll_pitch_tilt_deg
 from aerial_tapearm.sim.arm_backend import MujocoArmBackend
 from aerial_tapearm.sim.physics import ArmPhysics
 from aerial_tapearm.sim.world_options import WorldOptions
+from aerial_tapearm.timebase import quantize_s
+from aerial_tapearm.truth import NAN3, GroundTruth
 from aerial_tapearm.vehicle.spec import VehicleSpec, load_vehicle_spec
 
+RotorCommandSource = Callable[[float, VehicleSample, MountWrench], "tuple[float, ...]"]
 CONTROL_DT_S = 0.01  # the arm driver's and the scenario's tick, s
 SYNC_LENGTH_M = 0.001  # the tape's run-time properties are refreshed when l1 + l2 has moved this much, m
 BLOCK_S = 0.002  # the co-simulation's inner period without a flight controller (tape property checks), s
@@ -66,6 +72,9 @@ class CoSimulation:
         self._synced = (math.nan, math.nan)
         self.vehicle = built.make_vehicle(self.model, self.data, self.world, seed)
         self.has_vehicle = self.vehicle is not None
+        self.vehicle_control: VehicleControl | None = None
+        if self.vehicle is not None:
+            self.vehicle_control = VehicleControl(self.vehicle.spec, feedforward=self.world.feedforward, nominal_carried_mass_kg=self.vehicle.nominal_carried_mass_kg)
         if self.vehicle is not None:  # the flight controller's rate loop sets the block
             self.block_steps = int(self.vehicle.spec.loop_divisors()["rate"])
         self._base_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "arm_base")
@@ -94,48 +103,69 @@ class CoSimulation:
                 out.append(b)
         return out
 
-    def make_driver(self, config: DriverConfig | None = None) -> ArmDriver:
-        """The arm driver over this simulation's arm (activated)."""
-        backend = MujocoArmBackend(physics=self.arm, control_dt_s=self.control_dt_s, step_physics=False, gripper=self.gripper)
+    def driver_config(self, **overrides: Any) -> DriverConfig:
+        """The arm driver's configuration for this world: the tool (gripper) length and mass, the payload
+        mass, gravity in the arm plane as mounted; ``overrides`` replace fields (e.g. ``command_timeout_s``)."""
         tool_mass = self.arm_spec.gripper.mass_kg if self.gripper is not None else 0.0
-        cfg = config or DriverConfig(
-            tool_length_m=self.tool_length_m, tool_mass_kg=tool_mass, payload_kg=self.world.payload_kg, gravity_arm_m_s2=self.arm.gravity_arm_plane_m_s2
-        )
-        driver = ArmDriver(self.arm_spec, backend, cfg)
-        driver.activate()
+        cfg = DriverConfig(tool_length_m=self.tool_length_m, tool_mass_kg=tool_mass, payload_kg=self.world.payload_kg, gravity_arm_m_s2=self.arm.gravity_arm_plane_m_s2)
+        return replace(cfg, **overrides) if overrides else cfg
+
+    def make_backend(self) -> MujocoArmBackend:
+        """The driver's backend over this simulation's arm (passive: :meth:`advance` steps the physics)."""
+        return MujocoArmBackend(physics=self.arm, control_dt_s=self.control_dt_s, step_physics=False, gripper=self.gripper)
+
+    def make_driver(self, config: DriverConfig | None = None, activate: bool = True) -> ArmDriver:
+        """The arm driver over this simulation's arm (activated unless ``activate`` is False)."""
+        driver = ArmDriver(self.arm_spec, self.make_backend(), config or self.driver_config())
+        if activate:
+            driver.activate()
         return driver
 
     # ------------------------------------------------------------------ time
     @property
     def time_s(self) -> float:
-        """Simulation time, s."""
-        return float(self.data.time)
+        """Simulation time on the nanosecond grid of message headers, s (:func:`aerial_tapearm.timebase.quantize_s`)."""
+        return quantize_s(float(self.data.time))
 
-    def advance(self, duration_s: float) -> None:
-        """Advance the physics by ``duration_s`` (a whole number of physics steps).
+    def advance(self, duration_s: float, rotor_command: RotorCommandSource | None = None) -> None:
+        """Advance the physics by ``duration_s`` (a whole number of physics steps), block by block.
 
-        The work is done in blocks of ``block_steps`` physics steps (the flight controller's rate-loop
-        period): at each block the flight controller runs (its loops are due at multiples of it) and
-        the tape's run-time properties are refreshed when a length has changed by more than
-        ``SYNC_LENGTH_M``; at every physics step the arm's drive and cable setpoints move on along their
-        rates.
+        A block is ``block_steps`` physics steps (the flight controller's rate-loop period). At the start
+        of each block the rotor thrusts come from ``rotor_command(t_s, sample, wrench)``, the in-process
+        flight controller (:meth:`local_rotor_command`) when None; see :meth:`step_block`.
         """
         n = int(round(duration_s / self.dt_s))
-        k = self.block_steps
+        source = rotor_command or self.local_rotor_command
         done = 0
         while done < n:
-            steps = min(k, n - done)
-            lengths = (self.arm.l1_m, self.arm.l2_m)
-            if abs(lengths[0] - self._synced[0]) + abs(lengths[1] - self._synced[1]) > SYNC_LENGTH_M:
-                self.arm.sync_tape_properties()
-                self._synced = lengths
+            steps = min(self.block_steps, n - done)
+            thrusts = None
             if self.vehicle is not None:
-                self.vehicle.control(self.time_s, self.setpoint_world_m, self.mount_wrench_on_vehicle(), self.motors_enabled, self.setpoint_velocity_world_m_s)
-            for _ in range(steps):
-                self.arm.interpolate_commands()
-                mujoco.mj_step(self.model, self.data)
+                thrusts = source(self.time_s, self.vehicle.sample(), self.mount_wrench_on_vehicle())
+            self.step_block(thrusts, steps)
             done += steps
         self.arm.check()
+
+    def local_rotor_command(self, t_s: float, sample: VehicleSample, wrench: MountWrench) -> tuple[float, ...]:
+        """The in-process flight controller's answer to a sample, with the setpoint and motor enable held here."""
+        assert self.vehicle_control is not None
+        return self.vehicle_control.thrusts(t_s, sample, wrench, self.setpoint_world_m, self.setpoint_velocity_world_m_s, self.motors_enabled)
+
+    def step_block(self, thrusts_n: tuple[float, ...] | None, steps: int | None = None) -> None:
+        """One block: refresh the tape's run-time properties when a length has changed by more than
+        ``SYNC_LENGTH_M``, command the rotors (``thrusts_n``, N, with the wind's drag; None without a
+        vehicle), then ``steps`` physics steps (``block_steps`` by default), the arm's drive and cable
+        setpoints moving on along their rates at every one. Nothing here reads the sensors, so a sample
+        taken before a block is the one the flight controller gets at its start."""
+        lengths = (self.arm.l1_m, self.arm.l2_m)
+        if abs(lengths[0] - self._synced[0]) + abs(lengths[1] - self._synced[1]) > SYNC_LENGTH_M:
+            self.arm.sync_tape_properties()
+            self._synced = lengths
+        if self.vehicle is not None and thrusts_n is not None:
+            self.vehicle.apply(thrusts_n)
+        for _ in range(self.block_steps if steps is None else steps):
+            self.arm.interpolate_commands()
+            mujoco.mj_step(self.model, self.data)
 
     # ------------------------------------------------------------------ measurements
     def mount_wrench_on_vehicle(self) -> MountWrench:
@@ -156,13 +186,28 @@ class CoSimulation:
 
     def vehicle_roll_pitch_tilt_deg(self) -> tuple[float, float, float]:
         """Roll, pitch and tilt (angle of body z from vertical) of the vehicle, deg."""
-        q = self.vehicle_quat_wxyz()
-        w, x, y, z = q
-        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-        zz = 1 - 2 * (x * x + y * y)
-        tilt = math.acos(max(-1.0, min(1.0, zz)))
-        return math.degrees(roll), math.degrees(pitch), math.degrees(tilt)
+        return roll_pitch_tilt_deg(self.vehicle_quat_wxyz())
+
+    def vehicle_sample(self) -> VehicleSample | None:
+        """The vehicle's sensors now (None on a test stand)."""
+        return self.vehicle.sample() if self.vehicle is not None else None
+
+    def ground_truth(self) -> GroundTruth:
+        """What the scenario's steps and checks know of the world now (``sim/ground_truth`` on the bus)."""
+        has_payload = self.payload is not None
+        xq = self.data.xquat[self._base_body]
+        xp = self.data.xpos[self._base_body]
+        return GroundTruth(
+            vehicle_on_ground=bool(self.on_ground()),
+            has_payload=has_payload,
+            payload_position_world_m=tuple(float(v) for v in self.payload.position_world_m) if has_payload else NAN3,  # type: ignore[arg-type,union-attr]
+            payload_grasp_point_world_m=tuple(float(v) for v in self.payload.grasp_point_world_m) if has_payload else NAN3,  # type: ignore[arg-type,union-attr]
+            payload_held=bool(self.payload_held()),
+            arm_lowest_z_m=self.arm_lowest_z_m(),
+            arm_ground_contacts=self.arm_ground_contacts(),
+            arm_base_position_world_m=(float(xp[0]), float(xp[1]), float(xp[2])),
+            arm_base_quat_wxyz=(float(xq[0]), float(xq[1]), float(xq[2]), float(xq[3])),
+        )
 
     def on_ground(self) -> bool:
         """The vehicle rests on the ground (its landing gear touches it and it barely moves)."""
@@ -202,25 +247,6 @@ class CoSimulation:
         r = self.data.xmat[self._base_body].reshape(3, 3)
         p_base = r.T @ (np.asarray(p_world_m) - self.data.xpos[self._base_body])
         x, y = base_to_arm_plane(p_base)
-        return float(x), float(y)
-
-    def target_arm_plane_m(self, target: str) -> tuple[float, float]:
-        """A named target in the arm plane: ``payload`` (its grasp point) or ``payload_above`` (5 cm above).
-
-        On a flying vehicle the target is taken relative to where the arm base would be with the
-        vehicle level at its position setpoint (the vehicle's nominal pose), not its instantaneous
-        pose: feeding the vehicle's small attitude motions back into the arm's command would close a
-        loop through the mount wrench and excite the vehicle.
-        """
-        if self.payload is None:
-            raise SpecError("<scenario>", "target", f"{target!r} needs a payload (world.payload_kg > 0)")
-        p = self.payload.grasp_point_world_m
-        if target == "payload_above":
-            p = p + np.array([0.0, 0.0, 0.05])
-        if self.vehicle is None:
-            return self.world_to_arm_plane_m(p)
-        base = self.setpoint_world_m + self.vehicle.spec.mount.position_body_m()
-        x, y = base_to_arm_plane(np.asarray(p) - base)
         return float(x), float(y)
 
     def video_writer(self, path: Path) -> Any:

@@ -17,7 +17,8 @@ thrust) is ``data.act`` for logging, and no controller can forget to apply it. `
 force use the activation of the end of the step (no extra step of delay).
 
 Sensors on site ``imu``: ``imu_accel`` (accelerometer, body frame), ``imu_gyro`` (body rates),
-``imu_quat`` (framequat, world), ``imu_pos`` (framepos, world), ``imu_linvel`` (framelinvel, world).
+``imu_quat`` (framequat, world), ``imu_pos`` (framepos, world), ``imu_linvel`` (framelinvel, world),
+``imu_vel_body`` (velocimeter, body frame: the twist that ``vehicle/odometry`` carries).
 """
 
 from __future__ import annotations
@@ -28,7 +29,11 @@ from dataclasses import dataclass
 
 from aerial_tapearm.sim.mjcf_text import mjcf_number as _f
 from aerial_tapearm.sim.mjcf_text import mjcf_vector as _v
-from aerial_tapearm.vehicle.quadrotor import ROTOR_COUNT, QuadrotorSpec, landed_com_height_m
+from aerial_tapearm.vehicle.quadrotor import (
+    ROTOR_COUNT,
+    QuadrotorSpec,
+    landed_com_height_m,
+)
 
 # MuJoCo Menagerie group convention: 2 visual, 3 collision.
 VISUAL_GROUP = "2"
@@ -47,7 +52,7 @@ MOUNT_BODY = "arm_mount_link"
 MOUNT_SITE = "arm_mount"
 IMU_SITE = "imu"
 ROTOR_NAMES = tuple(f"rotor_{i}" for i in range(ROTOR_COUNT))
-IMU_SENSORS = ("imu_accel", "imu_gyro", "imu_quat", "imu_pos", "imu_linvel")
+IMU_SENSORS = ("imu_accel", "imu_gyro", "imu_quat", "imu_pos", "imu_linvel", "imu_vel_body")
 
 
 
@@ -172,6 +177,7 @@ def quadrotor_mjcf(spec: QuadrotorSpec, position_world_m: tuple[float, float, fl
     ET.SubElement(sensor, "framequat", {"name": "imu_quat", "objtype": "site", "objname": IMU_SITE})
     ET.SubElement(sensor, "framepos", {"name": "imu_pos", "objtype": "site", "objname": IMU_SITE})
     ET.SubElement(sensor, "framelinvel", {"name": "imu_linvel", "objtype": "site", "objname": IMU_SITE})
+    ET.SubElement(sensor, "velocimeter", {"name": "imu_vel_body", "site": IMU_SITE})
     return QuadrotorMjcf(body, mount, actuator, sensor)
 
 

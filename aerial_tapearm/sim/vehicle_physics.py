@@ -1,8 +1,8 @@
 """Physics wrapper of the quadrotor in a compiled model, and its flight control in the co-simulation loop.
 
 Named access to the free joint, the IMU sensors and the rotor actuators (the only place that indexes
-them by number); :meth:`QuadrotorPhysics.control` runs the flight controller for one physics step and
-applies the wind's drag on the body.
+them by number); :meth:`QuadrotorPhysics.sample` reads what the flight controller gets (the payload of ``vehicle/odometry``) and
+:meth:`QuadrotorPhysics.apply` commands the rotors and the wind's drag for one rate-loop period.
 """
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aerial_tapearm.control.disturbance import DrydenGust, Wind, drag_force_world_n
-from aerial_tapearm.control.flight import FlightController, MountWrench, VehicleState
+from aerial_tapearm.control.flight import MountWrench, VehicleState
+from aerial_tapearm.control.vehicle_control import VehicleSample
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.sim.physics import ArmPhysics
 from aerial_tapearm.sim.quadrotor_mjcf import ROTOR_NAMES, VEHICLE_BODY
@@ -52,10 +53,11 @@ class QuadrotorPhysics:
         self._rotors = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in ROTOR_NAMES])
         self._pos = _sensor(model, "imu_pos")
         self._vel = _sensor(model, "imu_linvel")
+        self._vel_body = _sensor(model, "imu_vel_body")
         self._quat = _sensor(model, "imu_quat")
         self._gyro = _sensor(model, "imu_gyro")
-        carried = arm.arm_mass_kg  # what it carries for sure; a payload it picks up is left to the integrators
-        self.controller = FlightController(spec, feedforward=world.feedforward, nominal_carried_mass_kg=carried)
+        # what it carries for sure; a payload it picks up is left to the integrators
+        self.nominal_carried_mass_kg = float(arm.arm_mass_kg)
         # the wind is sampled once per control() call, i.e. at the flight controller's rate loop
         dt = float(model.opt.timestep) * spec.loop_divisors()["rate"]
         gust = None
@@ -65,7 +67,6 @@ class QuadrotorPhysics:
             gust = DrydenGust((sigma, sigma, 0.5 * sigma), GUST_LENGTH_SCALES_M, airspeed, dt, seed=seed)
         self.wind = Wind(world.wind_m_s, gust)
         self.landed_height_m = landed_com_height_m(spec)
-        self._was_enabled = False
 
     def _read(self, adr_dim: tuple[int, int]) -> Array:
         a, n = adr_dim
@@ -100,27 +101,23 @@ class QuadrotorPhysics:
         z = float(self.position_world_m()[2])
         return z <= self.landed_height_m + ON_GROUND_HEIGHT_SLACK_M and float(np.linalg.norm(self.velocity_world_m_s())) < ON_GROUND_SPEED_M_S
 
-    def control(self, t_s: float, setpoint_world_m: Array, wrench: MountWrench, motors_enabled: bool, velocity_world_m_s: Array | None = None) -> None:
-        """One block of flight control: rotor commands, and the wind's drag on the body.
+    def sample(self) -> VehicleSample:
+        """The sensors now, as ``vehicle/odometry`` carries them (body-frame velocity from the velocimeter)."""
+        sd = self.data.sensordata
+        p, v, q, g = self._pos[0], self._vel_body[0], self._quat[0], self._gyro[0]
+        return VehicleSample(
+            (float(sd[p]), float(sd[p + 1]), float(sd[p + 2])),
+            (float(sd[v]), float(sd[v + 1]), float(sd[v + 2])),
+            (float(sd[q]), float(sd[q + 1]), float(sd[q + 2]), float(sd[q + 3])),
+            (float(sd[g]), float(sd[g + 1]), float(sd[g + 2])),
+        )
+
+    def apply(self, thrusts_n: tuple[float, ...] | Array) -> None:
+        """Command the rotors for one rate-loop period and apply the wind's drag on the body.
 
         Args:
-            t_s: Simulation time, s.
-            setpoint_world_m: Position setpoint, world, m.
-            wrench: The wrench the arm puts on the vehicle, body frame.
-            motors_enabled: False holds the rotors at zero thrust.
-            velocity_world_m_s: Velocity feedforward of a moving setpoint, world, m/s.
+            thrusts_n: Thrust of each rotor, N, in the spec's rotor order.
         """
-        if motors_enabled:
-            if not self._was_enabled:
-                self.controller.reset()
-            sd = self.data.sensordata
-            p, v, q, g = self._pos[0], self._vel[0], self._quat[0], self._gyro[0]
-            # the controller's float fast path reads the sensor slices during the call (no copies kept)
-            self.data.ctrl[self._rotors] = self.controller.update_thrusts_from(
-                sd[p : p + 3], sd[v : v + 3], sd[q : q + 4], sd[g : g + 3], setpoint_world_m, velocity_world_m_s, wrench, t_s
-            )
-        else:
-            self.data.ctrl[self._rotors] = 0.0
-        self._was_enabled = motors_enabled
+        self.data.ctrl[self._rotors] = thrusts_n
         air = self.wind.step()
         self.data.xfrc_applied[self._body, :3] = drag_force_world_n(self.spec.drag, self.velocity_world_m_s(), air)

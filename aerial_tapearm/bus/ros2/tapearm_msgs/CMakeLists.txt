@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/VehicleSetpoint.msg"
   "msg/RotorCommand.msg"
   "msg/SimTick.msg"
+  "msg/SimGroundTruth.msg"
   "msg/TickAck.msg"
   "msg/NodeStatus.msg"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs

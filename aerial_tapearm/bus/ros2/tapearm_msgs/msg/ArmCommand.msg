@@ -13,6 +13,8 @@ uint8 MODE_KEEPALIVE=7  # refresh the command watchdog, change nothing
 
 std_msgs/Header header  # stamp: simulation (or vehicle) time of the command; frame_id: "arm_plane"
 uint64 tick             # lockstep tick this command answers (0 outside lockstep)
+uint32 tick_index       # lockstep: its place among the commands tagged with this tick, from 0
+uint32 tick_count       # lockstep: how many commands carry this tick (the arm node waits for all); 0 or 1 outside
 uint8 mode
 
 float64 l1_m            # proximal length, m (MODE_JOINT; MODE_TASK when use_l1)

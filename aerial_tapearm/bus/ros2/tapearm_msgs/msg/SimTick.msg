@@ -8,5 +8,8 @@ uint8 MODE_REALTIME=1      # the sim steps on the wall clock; acks only measure 
 std_msgs/Header header     # stamp: simulation time of this tick's state; frame_id: ""
 uint64 tick                # starts at 1, +1 per step
 float64 dt_s               # the step the sim takes after this tick, s
+float64 control_dt_s       # period of the control ticks (those that await the arm and the mission), s; a
+                           # flying vehicle's sim ticks at its rate-loop period, dt_s, and only every
+                           # control_dt_s / dt_s-th tick awaits more than the vehicle
 uint8 mode
 string[] awaited           # node ids whose ack the sim waits for

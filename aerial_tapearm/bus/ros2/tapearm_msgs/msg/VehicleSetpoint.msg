@@ -7,3 +7,4 @@ geometry_msgs/Point position             # m, world
 float64 yaw_rad                          # heading of body x about world +z, rad
 geometry_msgs/Vector3 velocity           # feedforward, m/s, world
 geometry_msgs/Vector3 acceleration       # feedforward, m/s^2, world
+bool motors_enabled                      # the motors may spin (false: zero thrust, the controller resets)
