@@ -26,6 +26,7 @@ from rosbags.typesys import Stores, get_typestore
 from aerial_tapearm.arm.backend import ActuatorCommand, ArmMeasurement
 from aerial_tapearm.arm.driver import ArmState, Gripper, Mode
 from aerial_tapearm.bus import BusConfigError, BusMessageError, keys
+from aerial_tapearm.truth import GroundTruth
 from aerial_tapearm.bus import messages as m
 from aerial_tapearm.bus.guard import GuardedSubscriber, node_status_msg
 from aerial_tapearm.bus.session import (
@@ -111,7 +112,11 @@ def samples() -> dict[str, tuple[str, object]]:
         keys.VEHICLE_SETPOINT: (k.vehicle_setpoint, m.setpoint_to_msg(t, sp, tick=7)),
         keys.VEHICLE_ACTUATORS: (k.vehicle_actuators, m.rotor_command_msg(t, [4.1, 4.2, 4.3, 4.4], tick=7)),
         keys.SIM_CLOCK: (k.sim_clock, m.clock_msg(t)),
-        keys.SIM_TICK: (k.sim_tick, m.tick_msg(7, t, 0.01, ["vehicle", "arm"])),
+        keys.SIM_TICK: (k.sim_tick, m.tick_msg(7, t, 0.002, ["vehicle", "arm"], control_dt_s=0.01)),
+        keys.SIM_GROUND_TRUTH: (k.sim_ground_truth, m.ground_truth_to_msg(t, GroundTruth(
+            vehicle_on_ground=False, has_payload=True, payload_position_world_m=(0.12, 0.0, 0.03), payload_grasp_point_world_m=(0.12, 0.0, 0.05),
+            payload_held=True, arm_lowest_z_m=0.04, arm_ground_contacts=2, arm_base_position_world_m=(0.0, 0.0, 1.1),
+            arm_base_quat_wxyz=(1.0, 0.0, 0.0, 0.0)), tick=7)),
         keys.SIM_ACK: (k.ack("arm"), m.ack_msg(7, t, "arm", compute_s=0.0004)),
         keys.NODE_STATUS: (k.status("arm"), node_status_msg("arm", t, [], tick=7)),
     }
@@ -167,7 +172,9 @@ def test_round_trip_every_message_type(two_sessions) -> None:
     assert tick == 7 and meas.faults == {"link_lost"} and meas.gripper_holding and abs(meas.t_s - 12.345678901) <= 1e-9
     _, sp = m.setpoint_from_msg(got[k.vehicle_setpoint])
     assert sp.position_world_m.tolist() == [1.0, 2.0, 3.0] and sp.yaw_rad == 0.5
-    assert got[k.sim_tick].awaited == ["vehicle", "arm"] and got[k.sim_tick].dt_s == 0.01
+    assert got[k.sim_tick].awaited == ["vehicle", "arm"] and got[k.sim_tick].dt_s == 0.002 and got[k.sim_tick].control_dt_s == 0.01
+    tick, truth = m.ground_truth_from_msg(got[k.sim_ground_truth])
+    assert tick == 7 and truth.payload_held and truth.arm_ground_contacts == 2 and truth.payload_grasp_point_world_m == (0.12, 0.0, 0.05)
     assert got[k.ack("arm")].node_id == "arm" and got[k.ack("arm")].tick == 7
     guard.close()
 
@@ -410,7 +417,7 @@ def test_liveliness_token_disappears_when_its_session_closes(two_sessions) -> No
 # ----------------------------------------------------------------------------- package data and docs
 def test_project_messages_ship_as_a_ros2_package() -> None:
     files = m.project_msg_files()
-    assert len(files) == 9
+    assert len(files) == 10
     cmake = (ROOT / "aerial_tapearm/bus/ros2/tapearm_msgs/CMakeLists.txt").read_text()
     for name in files:
         assert f'"msg/{name.rsplit("/", 1)[1]}.msg"' in cmake, name
