@@ -264,9 +264,31 @@ def cmd_run(args: argparse.Namespace) -> int:
     return worst
 
 
+def cmd_up(args: argparse.Namespace) -> int:
+    """Run one scenario over the bus, every node a process; exit 0 passed, 1 failed, 2 bad input."""
+    import logging
+
+    from aerial_tapearm.scenario.bus_run import Restart, run_over_bus
+    from aerial_tapearm.scenario.runner import prepare_spec
+
+    spec = prepare_spec(args.scenario, seed=args.seed, feedforward=False if args.no_feedforward else None)
+    restarts = [Restart.parse(r) for r in args.restart or []]
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s up %(levelname)s: %(message)s")
+    result = run_over_bus(spec, Path(args.out), timing=args.timing, vehicle_id=args.vehicle_id, record=not args.no_record,
+                          restarts=restarts, progress=sys.stderr, log=logging.getLogger("aerial_tapearm.up"))
+    s = result.summary
+    if args.json:
+        print(json.dumps({"scenario": s["scenario"], "passed": s["passed"], "sim_time_s": s["sim_time_s"], "real_time_factor": s["real_time_factor"],
+                          "summary_path": str(Path(args.out) / "summary.json")}, indent=2))
+    else:
+        _print_run(s)
+    return result.exit_code
+
+
 NODES = {
-    "sim": "aerial_tapearm.nodes.sim_stand",
+    "sim": "aerial_tapearm.nodes.sim",
     "arm": "aerial_tapearm.nodes.arm",
+    "vehicle": "aerial_tapearm.nodes.vehicle",
     "recorder": "aerial_tapearm.nodes.recorder",
 }
 
@@ -316,9 +338,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=cmd_run)
 
+    p = sub.add_parser("up", help="run a scenario over the Zenoh bus: sim, arm, vehicle and recorder nodes as processes on loopback; the same summary.json")
+    p.add_argument("scenario", help="scenario file (a path, or a name in scenarios/)")
+    p.add_argument("--out", default="out/up", help="output folder (default: %(default)s)")
+    p.add_argument("--timing", choices=("lockstep", "realtime"), default="lockstep", help="lockstep (deterministic, the in-process numbers) or realtime (wall clock) (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    p.add_argument("--no-feedforward", action="store_true", help="turn off the mount-wrench feedforward to the attitude controller")
+    p.add_argument("--vehicle-id", default="sim0", help="vehicle id in every key (default: %(default)s)")
+    p.add_argument("--no-record", action="store_true", help="do not run the recorder node (no bus.mcap)")
+    p.add_argument("--restart", action="append", metavar="NODE@AT_S[:DOWN_S]", help="kill NODE (arm, vehicle, recorder) at simulated time AT_S and start it again after DOWN_S wall seconds (repeatable)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=cmd_up)
+
     p = sub.add_parser(
         "node",
-        help="run one node of the Zenoh bus: sim (the test stand's physics), arm (the arm driver), recorder (every key into MCAP)",
+        help="run one node of the Zenoh bus: sim (the physics), arm (the arm driver), vehicle (the flight controller), recorder (every key into MCAP)",
         description="Run one node of the Zenoh bus. Each node's own options: tapearm node NAME --help.",
     )
     p.add_argument("name", choices=sorted(NODES), help="the node")

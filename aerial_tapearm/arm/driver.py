@@ -22,6 +22,7 @@ carrying a load at a bend it moves the node down, shortening the distal column t
 from __future__ import annotations
 
 import enum
+import dataclasses
 import math
 from dataclasses import dataclass, field, replace
 
@@ -93,7 +94,7 @@ class DriverConfig:
             moves a little (a tracked reach from a drifting vehicle).
     """
 
-    command_timeout_s: float | None = 0.5
+    command_timeout_s: float | None = 0.2
     theta_kp: float = 0.5
     theta_ki_per_s: float = 1.0
     theta_kd_s_per_kg_m2: float = 4.0
@@ -110,6 +111,50 @@ class DriverConfig:
     tool_length_m: float = 0.0
     tool_mass_kg: float = 0.0
     planning_margin: float = 1.15
+
+    def to_json(self) -> str:
+        """The configuration as JSON (floats written exactly: ``from_json`` gives back the same values)."""
+        import json
+
+        return json.dumps(dataclasses.asdict(self), indent=2)
+
+    @classmethod
+    def from_json(cls, text: str, source: str = "<driver config>") -> DriverConfig:
+        """A configuration from :meth:`to_json`'s JSON; missing fields keep their defaults.
+
+        Raises:
+            SpecError: Not a JSON object, an unknown field, or a value of the wrong kind (names the field).
+        """
+        import json
+
+        from aerial_tapearm.errors import SpecError
+
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise SpecError(source, "<file>", f"is not JSON: {exc}") from None
+        if not isinstance(data, dict):
+            raise SpecError(source, "<file>", "must hold one JSON object of DriverConfig fields")
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        out: dict[str, object] = {}
+        for k, v in data.items():
+            if k not in known:
+                raise SpecError(source, k, f"is not a driver setting; known: {', '.join(known)}")
+            if k == "gravity_arm_m_s2":
+                if not (isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)):
+                    raise SpecError(source, k, "must be [x, y] in m/s^2")
+                out[k] = (float(v[0]), float(v[1]))
+            elif k == "command_timeout_s" and v is None:
+                out[k] = None
+            elif k == "family_samples":
+                if not isinstance(v, int) or v < 2:
+                    raise SpecError(source, k, "must be an integer >= 2")
+                out[k] = v
+            else:
+                if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+                    raise SpecError(source, k, f"must be a finite number, got {v!r}")
+                out[k] = float(v)
+        return cls(**out)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)

@@ -77,16 +77,21 @@ class GuardedSubscriber:
         logger: Where to log (this module's logger by default).
         raw_handler: If given, called instead of ``handler`` as ``raw_handler(key, msg, payload, received_ns)``
             with the payload's bytes as they arrived and the wall-clock receive time in ns (a recorder).
+        decoder: ``decoder(key, payload, schema) -> msg``: how a payload becomes what the handler gets,
+            raising ``BusMessageError`` for a bad one (default :func:`aerial_tapearm.bus.messages.decode`,
+            a rosbags message object; the hot path's decoders in ``messages`` return the project's values).
     """
 
     def __init__(self, session: zenoh.Session, key_expr: str, handler: Callable[[str, Any], None] | None = None, *,
                  log_interval_s: float = 10.0, logger: logging.Logger | None = None,
-                 raw_handler: Callable[[str, Any, bytes, int], None] | None = None) -> None:
+                 raw_handler: Callable[[str, Any, bytes, int], None] | None = None,
+                 decoder: Callable[[str, bytes, str | None], Any] | None = None) -> None:
         if handler is None and raw_handler is None:
             raise ValueError("GuardedSubscriber needs a handler or a raw_handler")
         self.key_expr = key_expr
         self._handler = handler
         self._raw_handler = raw_handler
+        self._decoder = decoder
         self._log_interval_s = float(log_interval_s)
         self._logger = logger or _log
         self._lock = threading.Lock()
@@ -108,9 +113,11 @@ class GuardedSubscriber:
                 ok, schema = _schema(str(sample.encoding))
                 if not ok:
                     raise BusMessageError(key, f"encoding {sample.encoding} is not {_CDR}", "wrong_type")
-                msgtype = msgtype_of(key)
                 payload = sample.payload.to_bytes()
-                msg = decode(msgtype, payload, schema=schema)
+                if self._decoder is None:
+                    msg = decode(msgtype_of(key), payload, schema=schema)
+                else:
+                    msg = self._decoder(key, payload, schema)
             except (BusMessageError, BusConfigError) as exc:
                 kind = exc.kind if isinstance(exc, BusMessageError) else "wrong_type"
                 reason = exc.reason if isinstance(exc, BusMessageError) else str(exc)

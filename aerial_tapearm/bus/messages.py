@@ -25,6 +25,7 @@ MuJoCo or Zenoh.
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 import functools
 import math
 from collections.abc import Callable
@@ -589,3 +590,167 @@ def ack_msg(tick: int, t_s: float, node_id: str, compute_s: float = 0.0) -> Any:
     """``tapearm_msgs/TickAck``: ``node_id`` has published everything it has for tick ``tick``."""
     return msg_class("tapearm_msgs/msg/TickAck")(header=header(t_s), tick=int(tick),
                                                   node_id=keys.check_id(node_id, "node_id"), compute_s=float(compute_s))
+
+
+# ----------------------------------------------------------------------------- the hot path
+# The messages of every rate-loop tick (odometry, wrench, tick, ack, rotor command), encoded and decoded
+# with the per-type compiled codec of :mod:`aerial_tapearm.bus.fastcdr` straight from and to the
+# project's values: the same bytes as :func:`encode` of the matching message object (tests/test_bus.py
+# checks it), the same checks as :func:`decode` (non-finite values, frames, enumerations, a unit
+# quaternion), a few microseconds instead of a hundred or more.
+_ZERO36 = (0.0,) * 36
+
+
+@functools.cache
+def codec(msgtype: str) -> Any:
+    """The compiled codec of a message type (:func:`aerial_tapearm.bus.fastcdr.compile_codec`)."""
+    from aerial_tapearm.bus import fastcdr
+
+    return fastcdr.compile_codec(msgtype)
+
+
+def _fast_encode(key: str, values: tuple[Any, ...]) -> bytes:
+    c = codec(msgtype_of(key))
+    bad = c.non_finite(values)
+    if bad:
+        raise BusMessageError(key, f"{bad} is not finite", "non_finite")
+    return c.encode(values)
+
+
+def fast_decode(key_or_type: str, payload: bytes | bytearray | memoryview, schema: str | None = None) -> tuple[Any, ...]:
+    """Decode a CDR payload to its flat leaf values (:mod:`aerial_tapearm.bus.fastcdr`'s convention), refusing
+    a schema of another type, malformed bytes and non-finite values as :func:`decode` does (``BusMessageError``)."""
+    from aerial_tapearm.bus.fastcdr import FastCdrError
+
+    msgtype = msgtype_of(key_or_type)
+    if schema and schema != msgtype:
+        raise BusMessageError(key_or_type, f"payload is {schema}, the key carries {msgtype}", "wrong_type")
+    c = codec(msgtype)
+    try:
+        values = c.decode(payload)
+    except FastCdrError as exc:
+        raise BusMessageError(key_or_type, f"cannot decode {len(payload)} bytes as {msgtype}: {exc.reason} ({exc.field})") from None
+    bad = c.non_finite(values)
+    if bad:
+        raise BusMessageError(key_or_type, f"{bad} is not finite", "non_finite")
+    return values
+
+
+def _stamp(t_s: float) -> tuple[int, int]:
+    if not math.isfinite(t_s):
+        raise BusMessageError("builtin_interfaces/msg/Time", f"time {t_s} is not finite", "non_finite")
+    return timebase.split_ns(timebase.to_ns(t_s))
+
+
+def _frames(key: str, got: str, expected: str) -> None:
+    if got != expected:
+        raise BusMessageError(key, f"frame_id {got!r}, expected {expected!r}", "wrong_type")
+
+
+def encode_odometry_sample(t_s: float, sample: VehicleSample) -> bytes:
+    """:func:`encode` of :func:`odometry_of_sample`, byte for byte, on the fast path."""
+    sec, ns = _stamp(t_s)
+    p, v, w = sample.position_world_m, sample.velocity_body_m_s, sample.rates_body_rad_s
+    qw, qx, qy, qz = sample.quat_wxyz
+    return _fast_encode(keys.VEHICLE_ODOMETRY, (sec, ns, WORLD_FRAME, BODY_FRAME, float(p[0]), float(p[1]), float(p[2]), float(qx), float(qy), float(qz), float(qw),
+                                                _ZERO36, float(v[0]), float(v[1]), float(v[2]), float(w[0]), float(w[1]), float(w[2]), _ZERO36))
+
+
+def decode_odometry_sample(payload: bytes | bytearray | memoryview, schema: str | None = None) -> tuple[int, VehicleSample]:
+    """``(stamp_ns, VehicleSample)`` of a ``vehicle/odometry`` payload: :func:`sample_of_odometry` of :func:`decode`, on the fast path."""
+    key = keys.VEHICLE_ODOMETRY
+    f = fast_decode(key, payload, schema)
+    if f[2] != WORLD_FRAME or f[3] != BODY_FRAME:
+        raise BusMessageError(key, f"frames {f[2]!r} -> {f[3]!r}, expected {WORLD_FRAME!r} -> {BODY_FRAME!r}", "wrong_type")
+    qx, qy, qz, qw = f[7], f[8], f[9], f[10]
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if abs(norm - 1.0) > 1e-3:
+        raise BusMessageError(key, f"orientation quaternion has norm {norm:.6g}, expected 1", "malformed")
+    return f[0] * 1_000_000_000 + f[1], VehicleSample((f[4], f[5], f[6]), (f[12], f[13], f[14]), (qw, qx, qy, qz), (f[15], f[16], f[17]))
+
+
+def encode_wrench_fast(t_s: float, wrench: MountWrench) -> bytes:
+    """:func:`encode` of :func:`wrench_msg`, byte for byte, on the fast path."""
+    sec, ns = _stamp(t_s)
+    fo, to = wrench.force_body_n, wrench.torque_body_nm
+    return _fast_encode(keys.ARM_WRENCH, (sec, ns, MOUNT_FRAME, float(fo[0]), float(fo[1]), float(fo[2]), float(to[0]), float(to[1]), float(to[2])))
+
+
+def decode_wrench_fast(payload: bytes | bytearray | memoryview, schema: str | None = None) -> tuple[int, MountWrench]:
+    """``(stamp_ns, MountWrench)`` of an ``arm/wrench`` payload: :func:`wrench_from_msg` of :func:`decode`, on the fast path."""
+    f = fast_decode(keys.ARM_WRENCH, payload, schema)
+    _frames(keys.ARM_WRENCH, f[2], MOUNT_FRAME)
+    return f[0] * 1_000_000_000 + f[1], MountWrench(np.array(f[3:6]), np.array(f[6:9]))
+
+
+@dataclass(frozen=True)
+class TickInfo:
+    """A ``sim/tick`` as the nodes use it.
+
+    Attributes:
+        tick: k (from 1).
+        stamp_ns: Simulation time of its state, ns.
+        t_s: The same, s (:func:`from_time`).
+        dt_s: The step after it, s.
+        control_dt_s: Period of the control ticks, s.
+        realtime: The sim runs on the wall clock.
+        awaited: The node ids it waits for.
+    """
+
+    tick: int
+    stamp_ns: int
+    t_s: float
+    dt_s: float
+    control_dt_s: float
+    realtime: bool
+    awaited: tuple[str, ...]
+
+
+def encode_tick_fast(tick: int, t_s: float, dt_s: float, awaited: tuple[str, ...] | list[str], realtime: bool = False, control_dt_s: float | None = None) -> bytes:
+    """:func:`encode` of :func:`tick_msg`, byte for byte, on the fast path."""
+    sec, ns = _stamp(t_s)
+    for node in awaited:
+        keys.check_id(node, "node_id")
+    return _fast_encode(keys.SIM_TICK, (sec, ns, "", int(tick), float(dt_s), float(dt_s if control_dt_s is None else control_dt_s), 1 if realtime else 0, tuple(awaited)))
+
+
+def decode_tick_fast(payload: bytes | bytearray | memoryview, schema: str | None = None) -> TickInfo:
+    """A ``sim/tick`` payload as a :class:`TickInfo` (the checks of :func:`decode`), on the fast path."""
+    f = fast_decode(keys.SIM_TICK, payload, schema)
+    if not 0 <= f[6] < 2:
+        raise BusMessageError(keys.SIM_TICK, f"mode = {f[6]} is not one of 0..1", "malformed")
+    return TickInfo(f[3], f[0] * 1_000_000_000 + f[1], timebase.from_sec_nanosec(f[0], f[1]), f[4], f[5] or f[4], f[6] == 1, tuple(f[7]))
+
+
+def encode_ack_fast(tick: int, t_s: float, node_id: str, compute_s: float = 0.0) -> bytes:
+    """:func:`encode` of :func:`ack_msg`, byte for byte, on the fast path."""
+    sec, ns = _stamp(t_s)
+    return _fast_encode(keys.SIM_ACK, (sec, ns, "", int(tick), keys.check_id(node_id, "node_id"), float(compute_s)))
+
+
+def decode_ack_fast(payload: bytes | bytearray | memoryview, schema: str | None = None) -> tuple[int, str]:
+    """``(tick, node_id)`` of a ``sim/ack/<node>`` payload, on the fast path."""
+    f = fast_decode(keys.SIM_ACK, payload, schema)
+    return f[3], f[4]
+
+
+def encode_rotors_fast(t_s: float, thrust_n: tuple[float, ...] | list[float], tick: int = 0) -> bytes:
+    """:func:`encode` of :func:`rotor_command_msg`, byte for byte, on the fast path."""
+    sec, ns = _stamp(t_s)
+    return _fast_encode(keys.VEHICLE_ACTUATORS, (sec, ns, "", int(tick), tuple(float(v) for v in thrust_n)))
+
+
+def decode_rotors_fast(payload: bytes | bytearray | memoryview, schema: str | None = None) -> tuple[int, int, tuple[float, ...]]:
+    """``(tick, stamp_ns, thrusts)`` of a ``vehicle/actuators`` payload, on the fast path."""
+    f = fast_decode(keys.VEHICLE_ACTUATORS, payload, schema)
+    return f[3], f[0] * 1_000_000_000 + f[1], tuple(f[4])
+
+
+def stamp_ns_fast(key_or_type: str, payload: bytes | bytearray | memoryview, schema: str | None = None) -> int | None:
+    """Check a payload (as :func:`fast_decode`: well-formed, of the key's type, finite) and return its header
+    stamp in ns (None for a type without a header)."""
+    msgtype = msgtype_of(key_or_type)
+    f = fast_decode(key_or_type, payload, schema)
+    if codec(msgtype).fields[:2] == ("header.stamp.sec", "header.stamp.nanosec"):
+        return int(f[0] * 1_000_000_000 + f[1])
+    return None

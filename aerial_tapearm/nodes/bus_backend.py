@@ -45,6 +45,7 @@ class Tick:
         realtime: The sim runs on the wall clock.
         awaited: Node ids the sim waits for.
         received_wall_s: ``time.monotonic()`` when it arrived, s.
+        control_dt_s: Period of the control ticks (the ones the arm answers), s.
     """
 
     tick: int
@@ -53,6 +54,7 @@ class Tick:
     realtime: bool
     awaited: tuple[str, ...]
     received_wall_s: float
+    control_dt_s: float = 0.0
 
 
 class BusArmBackend(ArmBackend):
@@ -99,9 +101,10 @@ class BusArmBackend(ArmBackend):
                 del self._meas[old]
             self._cond.notify_all()
 
-    def _on_tick(self, _key: str, msg: Any) -> None:
-        t = Tick(int(msg.tick), m.from_time(msg.header.stamp), float(msg.dt_s), msg.mode == msg.MODE_REALTIME,
-                 tuple(msg.awaited), time.monotonic())
+    def _on_tick(self, _key: str, info: m.TickInfo) -> None:
+        t = Tick(info.tick, info.t_s, info.dt_s, info.realtime, info.awaited, time.monotonic(), info.control_dt_s)
+        if t.awaited and self.ack_node is not None and self.ack_node not in t.awaited:
+            return  # a tick for the other nodes only (a flying vehicle's rate-loop ticks)
         with self._cond:
             if self._consumed is not None and t.tick <= self._consumed.tick:
                 self.ticks_stale += 1  # a tick at or before the one answered: a restarted sim, or a duplicate
@@ -120,7 +123,7 @@ class BusArmBackend(ArmBackend):
             if self.ack_node is not None:
                 self._pub_ack = declare_publisher(self._session, self._keys.ack(self.ack_node))
             self._subs = [GuardedSubscriber(self._session, self._keys.arm_measurement, self._on_meas),
-                          GuardedSubscriber(self._session, self._keys.sim_tick, self._on_tick)]
+                          GuardedSubscriber(self._session, self._keys.sim_tick, self._on_tick, decoder=lambda k, p, s: m.decode_tick_fast(p, s))]
 
     def activate(self) -> None:
         if self._pub_act is None:
@@ -135,8 +138,8 @@ class BusArmBackend(ArmBackend):
         t = self._tick
         if t is None or t.tick not in self._meas:
             return None
-        if self._consumed is not None and t.tick == self._consumed.tick and t.received_wall_s == self._consumed.received_wall_s:
-            return None
+        if self._consumed is not None and t.tick == self._consumed.tick:
+            return None  # consumed, or the same tick published again (for a node that rejoined): answered already
         return t
 
     def wait_tick(self, timeout_s: float) -> Tick | None:
@@ -164,8 +167,8 @@ class BusArmBackend(ArmBackend):
                 raise BusTimeout(f"no tick after {last} on {self._keys.sim_tick} with its arm/measurement within {self.read_timeout_s:g} s")
             t = self._ready()
             assert t is not None
-            if self._consumed is not None and t.tick > self._consumed.tick + 1:
-                self.ticks_skipped += t.tick - self._consumed.tick - 1
+            if self._consumed is not None and t.t_s - self._consumed.t_s > 1.5 * t.control_dt_s:
+                self.ticks_skipped += round((t.t_s - self._consumed.t_s) / t.control_dt_s) - 1
             self._consumed = t
             self._compute_t0 = time.monotonic()
             return self._meas[t.tick]
@@ -179,7 +182,7 @@ class BusArmBackend(ArmBackend):
         self._pub_act.put(m.encode(keys.ARM_ACTUATORS, m.actuator_command_to_msg(command, t.t_s, t.tick)))
         if self._pub_ack is not None and self.ack_node in t.awaited:
             compute_s = time.monotonic() - t.received_wall_s
-            self._pub_ack.put(m.encode(keys.SIM_ACK, m.ack_msg(t.tick, t.t_s, self.ack_node, compute_s)))
+            self._pub_ack.put(m.encode_ack_fast(t.tick, t.t_s, self.ack_node, compute_s))
 
     def close(self) -> None:
         """Undeclare everything; close the session if this backend opened it."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -128,6 +129,7 @@ def parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argpar
 
 
 EXIT_USER_ERROR = 2
+GIL_SWITCH_INTERVAL_S = 1e-4
 
 
 def run_node(
@@ -144,6 +146,10 @@ def run_node(
     from aerial_tapearm.errors import UserError
 
     ns = parse(build_parser(), argv)
+    # Zenoh delivers samples on its own threads and a node's main loop waits for them on a condition: with
+    # Python's default 5 ms GIL switch interval a woken main loop can wait milliseconds for the interpreter
+    # while those threads run, which a lockstep round trip pays at every tick.
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     log = setup_logging(ns.log_level, node_id)
     stop = stop_event()
     try:

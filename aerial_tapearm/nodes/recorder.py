@@ -30,6 +30,7 @@ import zenoh
 
 from aerial_tapearm.bus import BusConfigError, keys
 from aerial_tapearm.bus import messages as bus_messages
+from aerial_tapearm.bus.messages import msgtype_of, stamp_ns_fast
 from aerial_tapearm.bus.guard import GuardedSubscriber, node_status_msg
 from aerial_tapearm.bus.session import (
     DEFAULT_CONFIG,
@@ -45,15 +46,6 @@ _log = logging.getLogger("aerial_tapearm.nodes.recorder")
 NODE_ID = "recorder"
 STATUS_PERIOD_S = 1.0
 _STOP = object()
-
-
-def _stamp_ns(msg: Any) -> int | None:
-    """The header stamp of a message in ns, or None when it has no header."""
-    header = getattr(msg, "header", None)
-    stamp = getattr(header, "stamp", None)
-    if stamp is None:
-        return None
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 class Recorder:
@@ -81,11 +73,14 @@ class Recorder:
         self.writer = CdrMcapWriter(out)
         self._status_pub = declare_publisher(session, keys.key(keys.NODE_STATUS, self.vehicle_id, self.node_id))
         self._token = declare_alive(session, self.vehicle_id, self.node_id)
-        self.guard = GuardedSubscriber(session, keys.pattern(vehicle_id=self.vehicle_id), raw_handler=self._on_message, logger=_log)
+        # checked on the fast path (well-formed CDR of the key's type, finite): the recorder keeps up with every
+        # key of a lockstep run at the vehicle's rate-loop period without taking the CPU the nodes need
+        self.guard = GuardedSubscriber(session, keys.pattern(vehicle_id=self.vehicle_id), raw_handler=self._on_message, logger=_log,
+                                       decoder=stamp_ns_fast)
 
-    def _on_message(self, key: str, msg: Any, payload: bytes, received_ns: int) -> None:
+    def _on_message(self, key: str, stamp_ns: int | None, payload: bytes, received_ns: int) -> None:
         # Zenoh's thread: hand over and return; the main loop does the disk work.
-        self._queue.put((key, msg.__msgtype__, payload, received_ns, _stamp_ns(msg)))
+        self._queue.put((key, msgtype_of(key), payload, received_ns, stamp_ns))
 
     def stop(self) -> None:
         """Ask :meth:`run` to finish (safe from a signal handler or another thread)."""

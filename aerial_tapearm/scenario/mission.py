@@ -313,6 +313,7 @@ class Mission:
         self._t0 = 0.0
         self._ending: Outcome | None = None  # the current step finished at the last tick; closed at this one
         self._record_pending = False
+        self._restart = False
         self._wall0 = time.perf_counter()
         self.finished = False
 
@@ -397,6 +398,13 @@ class Mission:
                 if outcome.done or outcome.failed:
                     self._close_step(outcome, view.t_s)
                     continue
+            if self._restart:
+                self._restart = False
+                self._rec.event(view.t_s, s, "restart", "the arm's driver restarted")
+                again = step.start(ctx)
+                if again.failed:
+                    self._close_step(again, view.t_s)
+                    continue
             if view.t_s - self._t0 > s.timeout_s + 1e-9:
                 self._close_step(Outcome(failed=f"timed out after {s.timeout_s:g} s of simulated time"), view.t_s)
                 continue
@@ -409,6 +417,12 @@ class Mission:
             self._record_index = self._i
             return self._output(self.commander.take())
         return None
+
+    def restart_step(self) -> None:
+        """Start the running step again at the next tick: the arm's driver restarted (a new node) and holds
+        at its measured configuration, without the commands the step sent before. Its timeout runs on."""
+        if self._started and self._ending is None and not self.finished:
+            self._restart = True
 
     def fail(self, reason: str) -> None:
         """Stop the mission with a failure that is not a step's (the simulation or a node failed)."""

@@ -43,9 +43,11 @@ class CoSimulation:
         vehicle: A vehicle name or path, or a spec.
         world: The scenario's world options (payload, shelf, wind, feedforward).
         seed: Seed of every random process.
+        control_dt_s: The control tick (the arm driver's and the scenario's), s; a whole multiple of the
+            physics step and of the flight controller's rate-loop period.
     """
 
-    def __init__(self, vehicle: str | VehicleSpec, world: WorldOptions | None = None, seed: int = 0) -> None:
+    def __init__(self, vehicle: str | VehicleSpec, world: WorldOptions | None = None, seed: int = 0, control_dt_s: float = CONTROL_DT_S) -> None:
         from aerial_tapearm.sim.world import build_world
 
         self.vehicle_spec = vehicle if isinstance(vehicle, VehicleSpec) else load_vehicle_spec(vehicle)
@@ -63,7 +65,7 @@ class CoSimulation:
         if self.gripper is not None:
             self.arm.tip_load_kg = self.arm_spec.gripper.mass_kg + self.world.payload_kg
         self.dt_s = float(self.model.opt.timestep)
-        self.control_dt_s = CONTROL_DT_S
+        self.control_dt_s = float(control_dt_s)
         ratio = self.control_dt_s / self.dt_s
         if abs(ratio - round(ratio)) > 1e-9:
             raise SpecError(self.vehicle_spec.source_path, "physics.timestep_s", f"must divide the {self.control_dt_s:g} s control period")
