@@ -435,3 +435,46 @@ def test_docs_key_table_lists_every_key() -> None:
         if topic.msgtype:
             assert topic.msgtype in doc, topic.msgtype
     assert re.search(r"zenoh-bridge-ros2dds", doc)
+
+
+# ----------------------------------------------------------------------------- the hot path
+def test_hot_path_encoders_give_the_reference_bytes_and_values_back() -> None:
+    """The fast encoders give exactly the bytes of ``encode`` of the message objects, and the fast decoders give
+    back exactly the values (floats bit for bit), with the same refusals."""
+    from aerial_tapearm.control.vehicle_control import VehicleSample
+
+    t = 12.345678901
+    sample = VehicleSample((1.0, -2.5, 3.25), (0.1, -0.2, 1e-300), (0.9998, 0.01, -0.0175, 0.003), (0.5, -0.0, 2.0))
+    b = m.encode_odometry_sample(t, sample)
+    assert b == m.encode(keys.VEHICLE_ODOMETRY, m.odometry_of_sample(t, sample))
+    ns, back = m.decode_odometry_sample(b)
+    assert back == sample and ns == m.timebase.to_ns(t)
+    assert m.sample_of_odometry(m.decode(keys.VEHICLE_ODOMETRY, b))[1] == sample
+    w = MountWrench(np.array([0.1, -0.2, -9.5]), np.array([0.01, 0.3, -0.02]))
+    b = m.encode_wrench_fast(t, w)
+    assert b == m.encode(keys.ARM_WRENCH, m.wrench_msg(t, w))
+    _, wb = m.decode_wrench_fast(b)
+    assert wb.force_body_n.tolist() == [0.1, -0.2, -9.5] and wb.torque_body_nm.tolist() == [0.01, 0.3, -0.02]
+    b = m.encode_tick_fast(7, t, 0.002, ("vehicle", "arm"), control_dt_s=0.01)
+    assert b == m.encode(keys.SIM_TICK, m.tick_msg(7, t, 0.002, ["vehicle", "arm"], control_dt_s=0.01))
+    info = m.decode_tick_fast(b)
+    assert (info.tick, info.dt_s, info.control_dt_s, info.awaited, info.realtime) == (7, 0.002, 0.01, ("vehicle", "arm"), False)
+    assert info.t_s == m.from_time(m.to_time(t))
+    b = m.encode_ack_fast(7, t, "arm", 0.0004)
+    assert b == m.encode(keys.SIM_ACK, m.ack_msg(7, t, "arm", 0.0004)) and m.decode_ack_fast(b) == (7, "arm")
+    b = m.encode_rotors_fast(t, (4.1, 4.2, 4.3, 4.4), 7)
+    assert b == m.encode(keys.VEHICLE_ACTUATORS, m.rotor_command_msg(t, [4.1, 4.2, 4.3, 4.4], tick=7))
+    assert m.decode_rotors_fast(b)[::2] == (7, (4.1, 4.2, 4.3, 4.4))
+    # the refusals of decode(): non-finite values, another frame, a quaternion that is not unit, a truncated payload
+    with pytest.raises(BusMessageError) as err:
+        m.encode_rotors_fast(t, (4.1, float("nan"), 4.3, 4.4), 7)
+    assert err.value.kind == "non_finite"
+    bad_frame = m.encode(keys.ARM_WRENCH, m.msg_class("geometry_msgs/msg/WrenchStamped")(header=m.header(t, "base_link"), wrench=m.wrench_msg(t, w).wrench))
+    with pytest.raises(BusMessageError) as err:
+        m.decode_wrench_fast(bad_frame)
+    assert err.value.kind == "wrong_type"
+    with pytest.raises(BusMessageError) as err:
+        m.decode_odometry_sample(m.encode_odometry_sample(t, VehicleSample((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (2.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))))
+    assert err.value.kind == "malformed"
+    with pytest.raises(BusMessageError):
+        m.decode_tick_fast(m.encode_tick_fast(7, t, 0.002, ("arm",))[:-3])

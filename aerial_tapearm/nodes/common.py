@@ -157,3 +157,34 @@ def run_node(
     except UserError as exc:
         log.error("%s", exc)
         return EXIT_USER_ERROR
+
+
+class Mailbox:
+    """What a node's subscribers deliver, kept by stamp (ns) or tick: a few of each kind behind one condition.
+
+    Args:
+        keep: How many entries each box keeps (the newest).
+    """
+
+    def __init__(self, keep: int = 64) -> None:
+        self.cond = threading.Condition()
+        self._keep = int(keep)
+
+    def keep(self, box: dict[int, Any], k: int, value: Any, first: bool = False) -> None:
+        """Store ``value`` under ``k`` (call with :attr:`cond` held); with ``first``, an entry already there stays."""
+        if first and k in box:
+            return
+        box[k] = value
+        if len(box) > self._keep:
+            for old in sorted(box)[: len(box) - self._keep]:
+                del box[old]
+
+    def stamped(self, box: dict[int, Any]) -> Callable[[str, tuple[int, Any]], None]:
+        """A subscriber handler for decoders that return ``(stamp_ns, value)``: keeps it in ``box`` and wakes the waiters."""
+
+        def handler(_key: str, stamped: tuple[int, Any]) -> None:
+            with self.cond:
+                self.keep(box, stamped[0], stamped[1])
+                self.cond.notify_all()
+
+        return handler

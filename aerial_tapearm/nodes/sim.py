@@ -15,13 +15,13 @@ publishes the state at t_k, tagged k: ``arm/wrench`` and ``vehicle/odometry`` (f
   the ``arm/actuators`` tagged k (control ticks, when ``--actuators-from`` is listed) and for the
   ``vehicle/actuators`` tagged k (when ``--vehicle-node`` is listed: the vehicle's rotor command is its
   ack, as an autopilot's actuator outputs answer each sensor message); applies them, steps one tick.
-  It starts once every awaited node's liveliness token is there. If a listed node leaves, it exits 1,
+  If a listed node leaves, it exits 1,
   or, with ``--rejoin-timeout-s`` > 0, waits that long for it to come back and publishes tick k again;
   the acks of a tick taking longer than ``--ack-timeout-s`` of wall time also end the run (exit 1);
 - real time (``--timing realtime``): it steps on the wall clock, one tick per dt, with the latest
   commands whatever their tags, and counts acks that arrive after the next tick as deadline misses.
 
-It exits 0 on SIGINT/SIGTERM or after ``--max-ticks``, printing a JSON line ``{"sim_summary": ...}``
+Either way it starts once every awaited node's liveliness token is there. It exits 0 on SIGINT/SIGTERM or after ``--max-ticks``, printing a JSON line ``{"sim_summary": ...}``
 (ticks, simulated time, tick -> acks round trip median and p99).
 """
 
@@ -250,7 +250,7 @@ def run(ns: argparse.Namespace, stop: threading.Event, log: logging.Logger) -> i
 
     code = 0
     try:
-        if not bus.realtime and awaited:
+        if awaited:  # in real time too: the clock starts once everyone is there
             t0 = time.monotonic()
             with inbox.cond:
                 while not set(awaited) <= inbox.alive:

@@ -24,6 +24,7 @@ from typing import Any
 
 from aerial_tapearm.nodes.common import (
     BusArgs,
+    Mailbox,
     StatusPublisher,
     add_bus_arguments,
     run_node,
@@ -50,35 +51,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-class _Inputs:
+class _Inputs(Mailbox):
     """Ticks, samples by stamp and the setpoints, as the subscribers deliver them."""
 
     def __init__(self) -> None:
-        self.cond = threading.Condition()
+        super().__init__(KEEP_SAMPLES)
         self.tick: Any = None  # (tick, t_ns, t_s, awaited, realtime)
         self.odom: dict[int, Any] = {}
         self.wrench: dict[int, Any] = {}
         self.setpoint: tuple[int, Any, bool] | None = None  # (tick, Setpoint, motors_enabled)
-
-    def _keep(self, d: dict[int, Any], ns: int, value: Any) -> None:
-        d[ns] = value
-        if len(d) > KEEP_SAMPLES:
-            for old in sorted(d)[: len(d) - KEEP_SAMPLES]:
-                del d[old]
+        self.on_odom = self.stamped(self.odom)
+        self.on_wrench = self.stamped(self.wrench)
 
     def on_tick(self, _key: str, t: Any) -> None:
         with self.cond:
             self.tick = (t.tick, t.stamp_ns, t.t_s, t.awaited, t.realtime)
-            self.cond.notify_all()
-
-    def on_odom(self, _key: str, stamped: tuple[int, Any]) -> None:
-        with self.cond:
-            self._keep(self.odom, stamped[0], stamped[1])
-            self.cond.notify_all()
-
-    def on_wrench(self, _key: str, stamped: tuple[int, Any]) -> None:
-        with self.cond:
-            self._keep(self.wrench, stamped[0], stamped[1])
             self.cond.notify_all()
 
     def on_setpoint(self, _key: str, msg: Any) -> None:

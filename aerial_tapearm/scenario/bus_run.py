@@ -31,13 +31,13 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
 from aerial_tapearm.errors import TapeArmError, UserError
+from aerial_tapearm.nodes.common import Mailbox
 from aerial_tapearm.scenario.mission import RunResult, TickView
 from aerial_tapearm.scenario.spec import ScenarioSpec
 
@@ -46,6 +46,7 @@ START_TIMEOUT_S = 90.0  # wall time the nodes get to start and the first tick to
 REJOIN_TIMEOUT_S = 60.0  # how long the sim waits for a node that left (restarts)
 INPUT_TIMEOUT_S = 5.0  # longest wait for one tick's inputs once the tick is here (wall)
 STOP_TIMEOUT_S = 15.0
+REALTIME_INPUT_WAIT_S = 0.003  # real time: how long the mission waits for a tick's inputs before using the latest
 
 
 @dataclass(frozen=True)
@@ -127,30 +128,23 @@ class _Node:
             return ""
 
 
-class _Inbox:
+class _Inbox(Mailbox):
     """What the mission's subscribers deliver."""
 
     def __init__(self) -> None:
-        self.cond = threading.Condition()
+        super().__init__(64)
         self.tick: tuple[int, int, float, tuple[str, ...]] | None = None
         self.odom: dict[int, Any] = {}
         self.wrench: dict[int, Any] = {}
         self.truth: dict[int, Any] = {}
         self.js: dict[int, Any] = {}
         self.status: dict[int, Any] = {}
+        self.on_odom = self.stamped(self.odom)
+        self.on_wrench = self.stamped(self.wrench)
 
     @staticmethod
     def _ns(stamp: Any) -> int:
         return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-    @staticmethod
-    def _keep(d: dict[int, Any], k: int, v: Any, first: bool = False) -> None:
-        if first and k in d:
-            return  # keep the first: an arm that holds re-publishes its last state with the same tag
-        d[k] = v
-        if len(d) > 64:
-            for old in sorted(d)[:-64]:
-                del d[old]
 
     def on_tick(self, _key: str, t: Any) -> None:
         if MISSION_NODE not in t.awaited:
@@ -159,32 +153,22 @@ class _Inbox:
             self.tick = (t.tick, t.stamp_ns, t.t_s, t.awaited)
             self.cond.notify_all()
 
-    def on_odom(self, _key: str, stamped: tuple[int, Any]) -> None:
-        with self.cond:
-            self._keep(self.odom, stamped[0], stamped[1])
-            self.cond.notify_all()
-
-    def on_wrench(self, _key: str, stamped: tuple[int, Any]) -> None:
-        with self.cond:
-            self._keep(self.wrench, stamped[0], stamped[1])
-            self.cond.notify_all()
-
     def on_truth(self, _key: str, msg: Any) -> None:
         from aerial_tapearm.bus.messages import ground_truth_from_msg
 
         tick, truth = ground_truth_from_msg(msg)
         with self.cond:
-            self._keep(self.truth, tick, truth)
+            self.keep(self.truth, tick, truth)
             self.cond.notify_all()
 
     def on_js(self, _key: str, msg: Any) -> None:
         with self.cond:
-            self._keep(self.js, self._ns(msg.header.stamp), msg, first=True)
+            self.keep(self.js, self._ns(msg.header.stamp), msg, first=True)  # an arm that holds re-publishes its last state
             self.cond.notify_all()
 
     def on_status(self, _key: str, msg: Any) -> None:
         with self.cond:
-            self._keep(self.status, int(msg.tick), msg, first=True)
+            self.keep(self.status, int(msg.tick), msg, first=True)
             self.cond.notify_all()
 
 
@@ -259,7 +243,7 @@ def run_over_bus(
         nodes["vehicle"] = _Node("vehicle", [*common, "--scenario", scen, "--carried-mass-kg", repr(carried), "--commander", MISSION_NODE],
                                  nodes_dir / "vehicle.log")
     if record:
-        nodes["recorder"] = _Node("recorder", [*common, "--out", str(out / "bus.mcap")], nodes_dir / "recorder.log")
+        nodes["recorder"] = _Node("recorder", [*common[:6], "--out", str(out / "bus.mcap")], nodes_dir / "recorder.log")
     pending = sorted(restarts or [], key=lambda r: r.at_s)
     for r in pending:
         if r.node not in nodes:
@@ -323,6 +307,11 @@ def run_over_bus(
                 failure = f"the sim restarted (tick {tick[0]} after {answered}): a scenario cannot continue in a new simulation"
                 break
             k, t_ns, t_s, _awaited = tick
+            dead = [n for n in nodes.values() if n.proc is not None and n.proc.poll() is not None]
+            if dead:
+                n = dead[0]
+                failure = f"the {n.name} node exited with code {n.proc.returncode} at t = {t_s:.3f} s (see {n.log_path}):\n{n.tail()}"  # type: ignore[union-attr]
+                break
             while pending and t_s >= pending[0].at_s - 1e-9:
                 r = pending.pop(0)
                 node = nodes[r.node]
@@ -333,7 +322,8 @@ def run_over_bus(
                 node.start()
                 restart_log.append({"node": r.node, "killed_at_s": t_s, "down_wall_s": time.monotonic() - t_kill})
             need_prev = prev_control is not None
-            grace = time.monotonic() + INPUT_TIMEOUT_S
+            # lockstep: the tick's inputs will come; real time: take what is there after a short wait
+            grace = time.monotonic() + (INPUT_TIMEOUT_S if not realtime else REALTIME_INPUT_WAIT_S)
 
             def ready() -> bool:
                 if t_ns not in inbox.wrench or k not in inbox.truth or (flying and t_ns not in inbox.odom):

@@ -1,0 +1,83 @@
+"""``tapearm up``: a scenario over the bus, every node a real process on loopback (real Zenoh, scouting off).
+
+Lockstep over the bus must give the in-process summary exactly: the nodes compute with the same
+numbers in the same order (times on the nanosecond grid, float64 on the wire), so every field but the
+wall time and the run's description is compared with ``==``, floats included. A node killed (SIGKILL)
+and started again mid-scenario must be survived: the sim waits for it, the arm holds and resumes, and
+the scenario still passes its checks (its numbers then differ from the in-process run: the restarted
+node starts from scratch).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from aerial_tapearm.scenario.bus_run import Restart, run_over_bus
+from aerial_tapearm.scenario.runner import prepare_spec, run_scenario
+
+NOT_COMPARED = ("wall_time_s", "real_time_factor", "artifacts", "run")
+
+
+def _comparable(summary: dict) -> dict:
+    return {k: v for k, v in json.loads(json.dumps(summary, default=float)).items() if k not in NOT_COMPARED}
+
+
+@pytest.mark.parametrize("name", ["stow", "deploy", "grasp", "retract"])
+def test_lockstep_over_the_bus_matches_in_process_exactly(name: str, tmp_path: Path) -> None:
+    spec = prepare_spec(name)
+    bus = run_over_bus(spec, tmp_path / "bus", plots=False)
+    local = run_scenario(spec, tmp_path / "local", plots=False)
+    assert bus.passed, bus.summary["failure"] or bus.summary["checks"]
+    run = bus.summary["run"]
+    assert run["transport"] == "bus" and run["timing"] == "lockstep"
+    assert all(n["starts"] == 1 for n in run["nodes"].values()), run["nodes"]
+    assert run["sim"]["stale_actuators"] == 0 and run["sim"]["rejoins"] == 0, run["sim"]
+    a, b = _comparable(local.summary), _comparable(bus.summary)
+    diff = {k: (a[k], b.get(k)) for k in a if a[k] != b.get(k)}
+    assert not diff, diff
+    saved = json.loads((tmp_path / "bus" / "summary.json").read_text())
+    assert saved["passed"] and saved["artifacts"]["bus_log"] == "bus.mcap"
+
+
+def test_bus_recording_holds_every_node_stream(tmp_path: Path) -> None:
+    """The recorder node's MCAP of a bus run opens with the ``mcap`` reader and has the streams of every node."""
+    from mcap.reader import make_reader
+
+    result = run_over_bus(prepare_spec("stow"), tmp_path, plots=False)
+    assert result.passed
+    with (tmp_path / "bus.mcap").open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    topics = {c.topic for c in summary.channels.values()}
+    for t in ("vehicle/odometry", "vehicle/actuators", "vehicle/setpoint", "arm/command", "arm/actuators", "arm/measurement",
+              "arm/joint_states", "arm/wrench", "sim/tick", "sim/ground_truth"):
+        assert any(topic.endswith(t) for topic in topics), (t, sorted(topics))
+
+
+@pytest.mark.parametrize("node", ["arm", "vehicle"])
+def test_a_killed_and_restarted_node_is_survived(node: str, tmp_path: Path) -> None:
+    """Deploy with the arm or the vehicle node killed (SIGKILL) at 6 s, mid-deployment, and started again 0.3 s
+    later: the sim waits for it, the arm holds while a peer is gone and resumes, and deploy passes."""
+    result = run_over_bus(prepare_spec("deploy"), tmp_path, restarts=[Restart(node, 6.0, 0.3)], plots=False)
+    run = result.summary["run"]
+    assert result.passed, (result.summary["failure"], result.summary["checks"], (tmp_path / "nodes" / f"{node}.log").read_text()[-3000:])
+    assert run["nodes"][node]["starts"] == 2 and run["restarts"][0]["node"] == node
+    assert run["sim"]["rejoins"] >= 1, run["sim"]
+    arm_log = (tmp_path / "nodes" / "arm.log").read_text()
+    if node == "vehicle":
+        assert "peer vehicle lost" in arm_log and "re-activating at the measured configuration" in arm_log, arm_log[-2000:]
+
+
+def test_up_command_line(tmp_path: Path) -> None:
+    """``tapearm up`` as a user runs it: exit 0 and the verdict for a passing scenario; exit 2 and one line for a bad one."""
+    ok = subprocess.run([sys.executable, "-m", "aerial_tapearm.cli", "up", "stow", "--out", str(tmp_path / "ok"), "--no-record", "--json"],
+                        capture_output=True, text=True, timeout=600)
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    assert json.loads(ok.stdout)["passed"] is True
+    bad = subprocess.run([sys.executable, "-m", "aerial_tapearm.cli", "up", "stow", "--restart", "sim@1"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--restart" in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
