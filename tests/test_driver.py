@@ -2,7 +2,7 @@
 
 The backends: ``mock`` and ``mujoco`` in process, and ``bus``: :class:`~aerial_tapearm.nodes.bus_backend.BusArmBackend`
 talking over real Zenoh on loopback (multicast and gossip scouting off, one explicit free ``tcp/127.0.0.1``
-port) to a fresh ``python -m aerial_tapearm.nodes.sim_stand`` subprocess per test, in lockstep: the test
+port) to a fresh ``python -m aerial_tapearm.nodes.sim`` subprocess per test, in lockstep: the test
 declares the ``arm`` liveliness token on the backend's session, so the sim awaits it, and every
 ``driver.update`` consumes the sim's tick N and acks it, so the sim steps exactly one tick per update.
 The subprocess is killed in the fixture's teardown whatever the test did.
@@ -45,7 +45,7 @@ def _backend_params() -> list:
 # Tolerances per backend: the mock mirrors commands exactly, so lengths match to 1e-6 m, and its angle
 # is the commanded cable geometry's, which still carries the bend loop's decaying correction (0.05 deg);
 # MuJoCo is physics (drive servo stiffness, joint compliance, the loop's settling), see the backend.
-# The bus backend's other side is the sim_stand node, the same MuJoCo test stand (MujocoArmBackend on
+# The bus backend's other side is the sim node node, the same MuJoCo test stand (MujocoArmBackend on
 # vehicles/test_stand, the same arm spec, the same 10 ms tick), so it has MuJoCo's tolerances, no looser.
 TOL = {"mock": {"length_m": 1e-6, "theta_deg": 0.05}, "mujoco": {"length_m": 0.01, "theta_deg": 1.0}}
 TOL["bus"] = TOL["mujoco"]
@@ -62,7 +62,7 @@ def _free_port() -> int:
 
 
 class _SimStand:
-    """A lockstep ``sim_stand`` subprocess listening on ``endpoint`` only (it connects nowhere), output in a file."""
+    """A lockstep ``sim node`` subprocess listening on ``endpoint`` only (it connects nowhere), output in a file."""
 
     def __init__(self, tmp_path: Path) -> None:
         self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
@@ -73,7 +73,7 @@ class _SimStand:
         self._log = self.log_path.open("w")
         args = ["--vehicle-id", BUS_VEHICLE_ID, "--config", str(config), "--timing", "lockstep", "--await", "arm",
                 "--dt-s", str(DT_S), "--ack-timeout-s", str(BUS_WAIT_S), "--start-timeout-s", str(BUS_START_S)]
-        self.proc = subprocess.Popen([sys.executable, "-m", "aerial_tapearm.nodes.sim_stand", *args], stdout=self._log,
+        self.proc = subprocess.Popen([sys.executable, "-m", "aerial_tapearm.nodes.sim", *args], stdout=self._log,
                                      stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"))
 
     def output(self) -> str:
@@ -86,9 +86,9 @@ class _SimStand:
         t0 = time.monotonic()
         while f"sim {BUS_VEHICLE_ID}: vehicle" not in self.output():
             if self.proc.poll() is not None:
-                raise AssertionError(f"sim_stand exited ({self.proc.returncode}) before listening:\n{self.output()}")
+                raise AssertionError(f"sim node exited ({self.proc.returncode}) before listening:\n{self.output()}")
             if time.monotonic() - t0 > BUS_START_S:
-                raise AssertionError(f"sim_stand not listening after {BUS_START_S} s (wall):\n{self.output()}")
+                raise AssertionError(f"sim node not listening after {BUS_START_S} s (wall):\n{self.output()}")
             time.sleep(0.02)
 
     def stop(self) -> None:
@@ -104,7 +104,7 @@ class _SimStand:
 
 @pytest.fixture()
 def bus_backend(tmp_path: Path, arm_spec: ArmSpec) -> Iterator[ArmBackend]:
-    """A :class:`BusArmBackend` in lockstep with a fresh sim_stand subprocess, its first tick waiting; the process is always killed."""
+    """A :class:`BusArmBackend` in lockstep with a fresh sim node subprocess, its first tick waiting; the process is always killed."""
     from aerial_tapearm.bus.session import declare_alive
 
     sim = _SimStand(tmp_path)
@@ -118,9 +118,9 @@ def bus_backend(tmp_path: Path, arm_spec: ArmSpec) -> Iterator[ArmBackend]:
         # subscribers' on the one link, so the sim cannot publish tick 1 before they are there.
         token = declare_alive(backend._session, BUS_VEHICLE_ID, "arm")
         if backend.wait_tick(BUS_START_S) is None:
-            raise AssertionError(f"no tick from sim_stand within {BUS_START_S} s (wall):\n{sim.output()}")
+            raise AssertionError(f"no tick from sim node within {BUS_START_S} s (wall):\n{sim.output()}")
         yield backend
-        assert sim.proc.poll() is None, f"sim_stand exited ({sim.proc.returncode}) during the test:\n{sim.output()}"
+        assert sim.proc.poll() is None, f"sim node exited ({sim.proc.returncode}) during the test:\n{sim.output()}"
         sim.stop()
         # Lockstep, one tick per update: no tick skipped or repeated, every actuator command applied at its
         # own tick, and the sim stepped as many ticks as the driver answered (the last ack may have been in
@@ -146,7 +146,7 @@ def backend_name(request: pytest.FixtureRequest) -> str:
 
 @pytest.fixture()
 def backend(backend_name: str, request: pytest.FixtureRequest) -> ArmBackend:
-    """The backend under test: a new one per test (for ``bus``, a new sim_stand process)."""
+    """The backend under test: a new one per test (for ``bus``, a new sim node process)."""
     if backend_name == "bus":
         return request.getfixturevalue("bus_backend")
     return make_backend(backend_name, dt_s=DT_S) if backend_name == "mock" else make_backend(backend_name, control_dt_s=DT_S)

@@ -1,6 +1,6 @@
 """The arm driver on the bus as separate processes: the test stand's sim node and the arm node on real Zenoh (loopback).
 
-Every test starts ``python -m aerial_tapearm.nodes.sim_stand`` and ``python -m aerial_tapearm.nodes.arm``
+Every test starts ``python -m aerial_tapearm.nodes.sim`` and ``python -m aerial_tapearm.nodes.arm``
 as subprocesses connected to a hub session the test opens on a free ``tcp/127.0.0.1`` port (multicast
 scouting off), commands the arm from that session and watches ``arm/status``, ``arm/joint_states`` and
 ``status/arm``. Every subprocess is killed in a fixture's teardown. Waits are wall-clock timeouts sized
@@ -174,7 +174,7 @@ def lockstep_run(tmp_path: Path, ticks: int) -> tuple[dict[float, tuple[float, .
     try:
         mission = Mission(b, {5: DriverCommand.joint(*GOAL)})
         arm = b.start("arm", "--timing", "lockstep", name="arm")
-        sim = b.start("sim_stand", "--timing", "lockstep", "--await", "arm,mission", "--max-ticks", str(ticks), name="sim")
+        sim = b.start("sim", "--timing", "lockstep", "--await", "arm,mission", "--max-ticks", str(ticks), name="sim")
         wait_for(lambda: sim.proc.poll() is not None, START_S + ticks * 0.05, "the sim's bounded run to end")
         assert sim.proc.returncode == 0, sim.output()
         lines = [json.loads(x) for x in sim.output().splitlines() if x.startswith('{"sim_summary"')]
@@ -221,7 +221,7 @@ def test_lockstep_is_deterministic(lockstep_runs: list) -> None:
 
 def test_realtime_stale_commands_hold_then_resume(bus: Bus) -> None:
     bus.start("arm", "--timing", "realtime")
-    bus.start("sim_stand", "--timing", "realtime", "--await", "arm")
+    bus.start("sim", "--timing", "realtime", "--await", "arm")
     wait_for(lambda: bus.last_status() is not None, START_S, "the arm's first status")
     stop_keepalive = threading.Event()
 
@@ -256,7 +256,7 @@ def test_realtime_stale_commands_hold_then_resume(bus: Bus) -> None:
 
 def test_sim_killed_arm_holds_and_resumes_on_restart(bus: Bus) -> None:
     bus.start("arm", "--timing", "lockstep", "--command-timeout-s", "0")
-    sim = bus.start("sim_stand", "--timing", "lockstep", "--await", "arm", name="sim1")
+    sim = bus.start("sim", "--timing", "lockstep", "--await", "arm", name="sim1")
     bus.wait_status(lambda s: s.updates > 10, "the arm's updates", START_S)
     sim.stop(signal.SIGKILL)
     t0 = time.monotonic()
@@ -266,7 +266,7 @@ def test_sim_killed_arm_holds_and_resumes_on_restart(bus: Bus) -> None:
     assert lost.mode == 1, "mode hold while the sim is gone"
     bus.send(DriverCommand.joint(0.3, 0.1, 0.0))
     bus.wait_status(lambda s: s.commands_refused >= 1 and "peer_lost:sim" in s.faults, "a command refused while the sim is gone")
-    bus.start("sim_stand", "--timing", "lockstep", "--await", "arm", name="sim2")
+    bus.start("sim", "--timing", "lockstep", "--await", "arm", name="sim2")
     n = len(bus.status)
     back = bus.wait_status(lambda s: "peer_lost:sim" not in s.faults, "arm/status without peer_lost:sim after the restart", START_S, after=n)
     assert back.mode == 1 and back.tick < 50, "re-activated holding, on the new sim's ticks"
@@ -278,7 +278,7 @@ def test_sim_killed_arm_holds_and_resumes_on_restart(bus: Bus) -> None:
 
 def test_malformed_commands_counted_and_dropped(bus: Bus) -> None:
     arm = bus.start("arm", "--timing", "lockstep", "--status-period-s", "0.2")
-    bus.start("sim_stand", "--timing", "lockstep", "--await", "arm")
+    bus.start("sim", "--timing", "lockstep", "--await", "arm")
     first = bus.wait_status(lambda s: s.updates > 5, "the arm's updates", START_S)
     for payload in (b"", b"\x00\x01\x00\x00garbage", b"\x00\x01\x00\x00" + bytes(200)):
         bus.cmd_pub.put(payload)
@@ -296,3 +296,44 @@ def test_malformed_commands_counted_and_dropped(bus: Bus) -> None:
     later = bus.wait_status(lambda s: s.commands_received >= 1 and s.updates > first.updates + 5, "the arm to keep updating and take the valid command")
     assert later.commands_refused == 0
     assert arm.proc.poll() is None, arm.output()
+
+
+def test_vehicle_and_sim_nodes_count_and_drop_bad_payloads(tmp_path: Path) -> None:
+    """The flight controller's node and the sim's, in lockstep on the X500 scene: garbage, a NaN and a payload of
+    another type on the keys they read are counted per key on their status and dropped, and the lockstep goes on."""
+    from aerial_tapearm.bus.messages import codec
+
+    bus = Bus(tmp_path)
+    got: dict[str, list[Any]] = {"vehicle": [], "sim": []}
+    subs = [GuardedSubscriber(bus.session, bus.vk.status(n), bus._on(got[n])) for n in got]
+    try:
+        bus.start("vehicle", "--timing", "lockstep", "--status-period-s", "0.2", "--vehicle", "x500_tapearm")
+        bus.start("sim", "--timing", "lockstep", "--vehicle", "x500_tapearm", "--await", "vehicle", "--status-period-s", "0.2")
+
+        def counters(node: str, key: str) -> tuple[int, int, int, int]:
+            with bus.lock:
+                s = got[node][-1] if got[node] else None
+            if s is None or key not in s.keys:
+                return (0, 0, 0, 0)
+            i = list(s.keys).index(key)
+            return int(s.accepted[i]), int(s.malformed[i]), int(s.non_finite[i]), int(s.wrong_type[i])
+
+        wait_for(lambda: counters("vehicle", bus.vk.vehicle_odometry)[0] > 50, START_S, "the vehicle node answering ticks")
+        odo = declare_publisher(bus.session, bus.vk.vehicle_odometry)
+        c = codec("geometry_msgs/msg/WrenchStamped")
+        nan_wrench = c.encode((0, 0, "arm_mount", float("nan"), 0.0, 0.0, 0.0, 0.0, 0.0))
+        wr = bus.session.declare_publisher(bus.vk.arm_wrench)  # a raw publisher: nothing checks what it sends
+        rot = declare_publisher(bus.session, bus.vk.vehicle_actuators)
+        odo.put(b"\x00\x01\x00\x00garbage")
+        wr.put(nan_wrench)
+        rot.put(m.encode(keys.SIM_CLOCK, m.clock_msg(1.0)))  # a Clock where the sim expects a RotorCommand
+        wait_for(lambda: counters("vehicle", bus.vk.vehicle_odometry)[1] >= 1 and counters("vehicle", bus.vk.arm_wrench)[2] >= 1,
+                 WAIT_S, "the malformed odometry and the NaN wrench counted by the vehicle node")
+        wait_for(lambda: sum(counters("sim", bus.vk.vehicle_actuators)[1:]) >= 1, WAIT_S, "the wrong payload counted by the sim")
+        before = counters("vehicle", bus.vk.vehicle_odometry)[0]
+        wait_for(lambda: counters("vehicle", bus.vk.vehicle_odometry)[0] > before + 50, WAIT_S, "the lockstep going on")
+        assert all(n.proc.poll() is None for n in bus.nodes), [n.output() for n in bus.nodes]
+    finally:
+        for s in subs:
+            s.close()
+        bus.close()

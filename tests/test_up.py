@@ -81,3 +81,19 @@ def test_up_command_line(tmp_path: Path) -> None:
     assert json.loads(ok.stdout)["passed"] is True
     bad = subprocess.run([sys.executable, "-m", "aerial_tapearm.cli", "up", "stow", "--restart", "sim@1"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "--restart" in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
+
+
+def test_realtime_over_the_bus_is_within_tolerance_of_in_process(tmp_path: Path) -> None:
+    """The paper's reach targets on the test stand, with the sim on the wall clock (``--timing realtime``): the
+    scenario passes, and each target's error is within 2 mm of the in-process run's (the commands apply up to
+    a tick later than in lockstep, a few tenths of a millimetre at the arm's rates; 2 mm leaves room for a
+    loaded machine missing deadlines)."""
+    spec = prepare_spec("paper_reach_targets")
+    rt = run_over_bus(spec, tmp_path / "rt", timing="realtime", record=False, plots=False)
+    local = run_scenario(spec, tmp_path / "local", plots=False)
+    assert rt.passed, (rt.summary["failure"], rt.summary["checks"])
+    assert rt.summary["run"]["timing"] == "realtime"
+    ref = {c["name"]: c["measured"] for c in local.summary["checks"]}
+    for c in rt.summary["checks"]:
+        if c["name"].startswith("target_"):
+            assert abs(c["measured"] - ref[c["name"]]) <= 0.002, (c, ref[c["name"]])

@@ -46,7 +46,8 @@ START_TIMEOUT_S = 90.0  # wall time the nodes get to start and the first tick to
 REJOIN_TIMEOUT_S = 60.0  # how long the sim waits for a node that left (restarts)
 INPUT_TIMEOUT_S = 5.0  # longest wait for one tick's inputs once the tick is here (wall)
 STOP_TIMEOUT_S = 15.0
-REALTIME_INPUT_WAIT_S = 0.003  # real time: how long the mission waits for a tick's inputs before using the latest
+REALTIME_INPUT_WAIT_S = 0.003
+REALTIME_START_GRACE_S = 1.0  # real time: simulated time during which a tick without all its state is skipped  # real time: how long the mission waits for a tick's inputs before using the latest
 
 
 @dataclass(frozen=True)
@@ -342,13 +343,17 @@ def run_over_bus(
                     status = inbox.status.get(prev_control[0]) or (inbox.status[max(inbox.status)] if inbox.status else None)  # type: ignore[index]
                     js = inbox.js.get(prev_control[1]) or (inbox.js[max(inbox.js)] if inbox.js else None)  # type: ignore[index]
             if wrench is None or truth is None or (flying and sample is None) or (need_prev and (status is None or js is None)):
-                failure = f"tick {k} (t = {t_s:.3f} s): its state did not arrive within {INPUT_TIMEOUT_S:g} s"
+                if realtime and t_s < REALTIME_START_GRACE_S:
+                    answered = k  # real time, starting up: the first states may not all be here yet
+                    continue
+                failure = f"tick {k} (t = {t_s:.3f} s): its state did not arrive within {INPUT_TIMEOUT_S if not realtime else REALTIME_INPUT_WAIT_S:g} s"
                 break
             if not complete and not realtime:
                 say("tick %d: some inputs late; using the latest", k)
             arm_state = m.arm_state_from_msgs(js, status) if need_prev else None
             if status is not None:
-                if last_updates >= 0 and int(status.updates) < last_updates:
+                # a fresh driver counts from 0 (in real time a status of an older tick may come after a newer one)
+                if last_updates >= 0 and int(status.updates) < last_updates and int(status.updates) <= 1:
                     say("the arm's driver restarted (updates %d -> %d): the running step starts again", last_updates, int(status.updates))
                     mission.restart_step()
                 last_updates = int(status.updates)
