@@ -465,6 +465,23 @@ def test_hot_path_encoders_give_the_reference_bytes_and_values_back() -> None:
     b = m.encode_rotors_fast(t, (4.1, 4.2, 4.3, 4.4), 7)
     assert b == m.encode(keys.VEHICLE_ACTUATORS, m.rotor_command_msg(t, [4.1, 4.2, 4.3, 4.4], tick=7))
     assert m.decode_rotors_fast(b)[::2] == (7, (4.1, 4.2, 4.3, 4.4))
+    meas = ArmMeasurement(t_s=t, l1_m=0.3, l2_m=0.4, theta_rad=-0.2, l1_rate_m_s=0.01, cable_left_m=0.8, cable_right_m=0.81,
+                          cable_left_tension_n=2.0, gripper_closed=True, gripper_holding=False, faults=frozenset({"link_lost", "b"}))
+    assert m.encode_measurement_fast(meas, 7) == m.encode(keys.ARM_MEASUREMENT, m.arm_measurement_to_msg(meas, 7))
+    assert m.arm_measurement_from_msg(m.decode(keys.ARM_MEASUREMENT, m.encode_measurement_fast(meas, 7)))[1] == replace(meas, t_s=m.from_time(m.to_time(t)))
+    for truth in (samples()[keys.SIM_GROUND_TRUTH][1], m.ground_truth_to_msg(t, GroundTruth(True, False, (math.nan,) * 3, (math.nan,) * 3, False, 0.5, 0, (0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0)), 3)):
+        tick, gt = m.ground_truth_from_msg(truth)
+        assert m.encode_ground_truth_fast(m.from_time(truth.header.stamp), gt, tick) == m.encode(keys.SIM_GROUND_TRUTH, truth)
+    assert m.encode_clock_fast(t) == m.encode_clock(t)
+    act = ActuatorCommand(q1_m=0.05, q2_m=-0.01, cable_left_m=0.8, cable_right_m=0.82, gripper_closed=True, q1_rate_m_s=0.02)
+    b = m.encode_actuators_fast(act, t, 7)
+    assert b == m.encode(keys.ARM_ACTUATORS, m.actuator_command_to_msg(act, t, 7)) and m.decode_actuators_fast(b) == (7, act)
+    for cmd in (m.DriverCommand.joint(0.3, 0.4, 0.1, duration_s=2.0), m.DriverCommand.joint(0.3, 0.4, 0.1), m.DriverCommand.task(0.1, 0.5),
+                m.DriverCommand.task(0.1, 0.5, l1_m=0.3), m.DriverCommand.task(0.1, 0.5, theta_rad=0.2), m.DriverCommand.rates(0.01, -0.02, 0.1),
+                *(m.DriverCommand.simple(s) for s in ("grab", "release", "stow", "hold", "keepalive"))):
+        b = m.encode_arm_command_fast(cmd, t, 7, 1, 2)
+        assert b == m.encode(keys.ARM_COMMAND, m.arm_command_to_msg(cmd, t, 7, 1, 2))
+        assert m.decode_arm_command_fast(b) == (7, 1, 2, cmd) and m.arm_command_from_msg(m.decode(keys.ARM_COMMAND, b)) == (7, cmd)
     # the refusals of decode(): non-finite values, another frame, a quaternion that is not unit, a truncated payload
     with pytest.raises(BusMessageError) as err:
         m.encode_rotors_fast(t, (4.1, float("nan"), 4.3, 4.4), 7)

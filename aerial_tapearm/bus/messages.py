@@ -754,3 +754,74 @@ def stamp_ns_fast(key_or_type: str, payload: bytes | bytearray | memoryview, sch
     if codec(msgtype).fields[:2] == ("header.stamp.sec", "header.stamp.nanosec"):
         return int(f[0] * 1_000_000_000 + f[1])
     return None
+
+
+def encode_measurement_fast(meas: ArmMeasurement, tick: int = 0) -> bytes:
+    """:func:`encode` of :func:`arm_measurement_to_msg`, byte for byte, on the fast path."""
+    sec, ns = _stamp(meas.t_s)
+    return _fast_encode(keys.ARM_MEASUREMENT, (
+        sec, ns, "", int(tick), float(meas.l1_m), float(meas.l2_m), float(meas.theta_rad), float(meas.l1_rate_m_s), float(meas.l2_rate_m_s),
+        float(meas.theta_rate_rad_s), float(meas.cable_left_m), float(meas.cable_right_m), float(meas.cable_left_tension_n),
+        float(meas.cable_right_tension_n), bool(meas.gripper_closed), bool(meas.gripper_holding), tuple(sorted(meas.faults))))
+
+
+def encode_ground_truth_fast(t_s: float, truth: GroundTruth, tick: int = 0) -> bytes:
+    """:func:`encode` of :func:`ground_truth_to_msg`, byte for byte, on the fast path."""
+    sec, ns = _stamp(t_s)
+    pp = truth.payload_position_world_m if truth.has_payload else (0.0, 0.0, 0.0)
+    pg = truth.payload_grasp_point_world_m if truth.has_payload else (0.0, 0.0, 0.0)
+    bp = truth.arm_base_position_world_m
+    w, x, y, z = truth.arm_base_quat_wxyz
+    return _fast_encode(keys.SIM_GROUND_TRUTH, (
+        sec, ns, WORLD_FRAME, int(tick), bool(truth.vehicle_on_ground), bool(truth.has_payload), float(pp[0]), float(pp[1]), float(pp[2]),
+        float(pg[0]), float(pg[1]), float(pg[2]), bool(truth.payload_held), float(truth.arm_lowest_z_m), int(truth.arm_ground_contacts),
+        float(bp[0]), float(bp[1]), float(bp[2]), float(x), float(y), float(z), float(w)))
+
+
+def encode_clock_fast(t_s: float) -> bytes:
+    """:func:`encode_clock`, byte for byte, on the fast path."""
+    return _fast_encode(keys.SIM_CLOCK, _stamp(t_s))
+
+
+def encode_actuators_fast(command: ActuatorCommand, t_s: float, tick: int = 0) -> bytes:
+    """:func:`encode` of :func:`actuator_command_to_msg`, byte for byte, on the fast path."""
+    sec, ns = _stamp(t_s)
+    c = command
+    return _fast_encode(keys.ARM_ACTUATORS, (sec, ns, "", int(tick), float(c.q1_m), float(c.q2_m), float(c.cable_left_m), float(c.cable_right_m),
+                                             bool(c.gripper_closed), float(c.q1_rate_m_s), float(c.q2_rate_m_s), float(c.cable_left_rate_m_s),
+                                             float(c.cable_right_rate_m_s)))
+
+
+def decode_actuators_fast(payload: bytes | bytearray | memoryview, schema: str | None = None) -> tuple[int, ActuatorCommand]:
+    """``(tick, ActuatorCommand)`` of an ``arm/actuators`` payload: :func:`actuator_command_from_msg` of :func:`decode`, on the fast path."""
+    f = fast_decode(keys.ARM_ACTUATORS, payload, schema)
+    return f[3], ActuatorCommand(q1_m=f[4], q2_m=f[5], cable_left_m=f[6], cable_right_m=f[7], gripper_closed=f[8], q1_rate_m_s=f[9],
+                                 q2_rate_m_s=f[10], cable_left_rate_m_s=f[11], cable_right_rate_m_s=f[12])
+
+
+def encode_arm_command_fast(command: DriverCommand, t_s: float, tick: int = 0, tick_index: int = 0, tick_count: int = 1) -> bytes:
+    """:func:`encode` of :func:`arm_command_to_msg`, byte for byte, on the fast path."""
+    sec, ns = _stamp(t_s)
+    c = command
+    return _fast_encode(keys.ARM_COMMAND, (
+        sec, ns, ARM_PLANE_FRAME, int(tick), int(tick_index), int(tick_count), COMMAND_MODES.index(c.mode), float(c.l1_m or 0.0), float(c.l2_m or 0.0),
+        float(c.theta_rad or 0.0), float(c.duration_s or 0.0), float(c.x_m), float(c.y_m), c.mode == "task" and c.l1_m is not None,
+        c.mode == "task" and c.theta_rad is not None, float(c.l1_rate_m_s), float(c.l2_rate_m_s), float(c.theta_rate_rad_s)))
+
+
+def decode_arm_command_fast(payload: bytes | bytearray | memoryview, schema: str | None = None) -> tuple[int, int, int, DriverCommand]:
+    """``(tick, tick_index, tick_count, DriverCommand)`` of an ``arm/command`` payload (the checks of :func:`decode`), on the fast path."""
+    key = keys.ARM_COMMAND
+    f = fast_decode(key, payload, schema)
+    if not 0 <= f[6] < len(COMMAND_MODES):
+        raise BusMessageError(key, f"mode = {f[6]} is not one of 0..{len(COMMAND_MODES) - 1}", "malformed")
+    mode = COMMAND_MODES[f[6]]
+    if mode == "joint":
+        cmd = DriverCommand.joint(f[7], f[8], f[9], f[10] if f[10] > 0 else None)
+    elif mode == "task":
+        cmd = DriverCommand.task(f[11], f[12], f[7] if f[13] else None, f[9] if f[14] else None)
+    elif mode == "rates":
+        cmd = DriverCommand.rates(f[15], f[16], f[17])
+    else:
+        cmd = DriverCommand.simple(mode)
+    return f[3], f[4], f[5], cmd

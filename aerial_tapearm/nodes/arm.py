@@ -69,11 +69,9 @@ class _Commands:
         self.late = 0
         self._log = log
 
-    def on_command(self, _key: str, msg: Any) -> None:
-        from aerial_tapearm.bus.messages import arm_command_from_msg
-
-        tick, cmd = arm_command_from_msg(msg)
-        index, count = int(msg.tick_index), max(1, int(msg.tick_count))
+    def on_command(self, _key: str, decoded: tuple[int, int, int, Any]) -> None:
+        tick, index, count, cmd = decoded
+        count = max(1, count)
         with self._lock:
             if 0 < tick <= self.answered_tick:
                 self.late += 1
@@ -154,7 +152,7 @@ def run(ns: argparse.Namespace, stop: threading.Event, log: logging.Logger) -> i
     driver = ArmDriver(spec, backend, dataclasses.replace(config, command_timeout_s=timeout))
     backend.configure(spec)  # subscribe now, before the token says the node is there
     commands = _Commands(log)
-    cmd_guard = GuardedSubscriber(session, vk.arm_command, commands.on_command)
+    cmd_guard = GuardedSubscriber(session, vk.arm_command, commands.on_command, decoder=lambda k, p, s: m.decode_arm_command_fast(p, s))
     pub_js = declare_publisher(session, vk.arm_joint_states)
     pub_status = declare_publisher(session, vk.arm_status)
     seen: set[str] = set()

@@ -179,7 +179,7 @@ class BusArmBackend(ArmBackend):
         t = self._consumed
         if t is None:
             raise TapeArmError("bus arm backend: write() before any read()")
-        self._pub_act.put(m.encode(keys.ARM_ACTUATORS, m.actuator_command_to_msg(command, t.t_s, t.tick)))
+        self._pub_act.put(m.encode_actuators_fast(command, t.t_s, t.tick))
         if self._pub_ack is not None and self.ack_node in t.awaited:
             compute_s = time.monotonic() - t.received_wall_s
             self._pub_ack.put(m.encode_ack_fast(t.tick, t.t_s, self.ack_node, compute_s))

@@ -88,10 +88,8 @@ class _Inbox:
             self.ack_wall[node] = time.monotonic()
             self.cond.notify_all()
 
-    def on_arm(self, key: str, msg: Any) -> None:
-        from aerial_tapearm.bus.messages import actuator_command_from_msg
-
-        tick, cmd = actuator_command_from_msg(msg)
+    def on_arm(self, key: str, decoded: tuple[int, Any]) -> None:
+        tick, cmd = decoded
         with self.cond:
             self.arm = (tick, cmd)
             self.cond.notify_all()
@@ -176,7 +174,7 @@ def run(ns: argparse.Namespace, stop: threading.Event, log: logging.Logger) -> i
     pub_clock = declare_publisher(session, vk.sim_clock, block=sensor_block)
     pub_tick = declare_publisher(session, vk.sim_tick)
     guards = [GuardedSubscriber(session, keys.pattern(keys.SIM_ACK, bus.vehicle_id), inbox.on_ack, decoder=lambda k, p, s: m.decode_ack_fast(p, s)),
-              GuardedSubscriber(session, vk.arm_actuators, inbox.on_arm)]
+              GuardedSubscriber(session, vk.arm_actuators, inbox.on_arm, decoder=lambda k, p, s: m.decode_actuators_fast(p, s))]
     if flying:
         guards.append(GuardedSubscriber(session, vk.vehicle_actuators, inbox.on_rotors, decoder=lambda k, p, s: m.decode_rotors_fast(p, s)))
     watcher = watch_alive(session, bus.vehicle_id, inbox.on_alive)
@@ -197,9 +195,9 @@ def run(ns: argparse.Namespace, stop: threading.Event, log: logging.Logger) -> i
         if pub_odom is not None:
             pub_odom.put(m.encode_odometry_sample(t_s, sim.vehicle_sample()))
         if control:
-            pub_meas.put(m.encode(keys.ARM_MEASUREMENT, m.arm_measurement_to_msg(backend.read(), k)))
-            pub_truth.put(m.encode(keys.SIM_GROUND_TRUTH, m.ground_truth_to_msg(t_s, sim.ground_truth(), k)))
-            pub_clock.put(m.encode_clock(t_s))
+            pub_meas.put(m.encode_measurement_fast(backend.read(), k))
+            pub_truth.put(m.encode_ground_truth_fast(t_s, sim.ground_truth(), k))
+            pub_clock.put(m.encode_clock_fast(t_s))
         sent = time.monotonic()
         pub_tick.put(m.encode_tick_fast(k, t_s, tick_dt, listed, realtime=bus.realtime, control_dt_s=sim.control_dt_s))
         return sent

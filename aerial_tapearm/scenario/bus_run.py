@@ -364,7 +364,7 @@ def run_over_bus(
                 break
             n_cmd = len(out_cmd.commands)
             for i, c in enumerate(out_cmd.commands):
-                pub_cmd.put(m.encode(keys.ARM_COMMAND, m.arm_command_to_msg(c, t_s, k, i, n_cmd)))
+                pub_cmd.put(m.encode_arm_command_fast(c, t_s, k, i, n_cmd))
             from aerial_tapearm.control.flight import Setpoint
 
             sp = Setpoint(*(_arr3(out_cmd.setpoint_world_m),), velocity_world_m_s=_arr3(out_cmd.setpoint_velocity_world_m_s))
