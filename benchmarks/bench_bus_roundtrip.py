@@ -39,6 +39,8 @@ from aerial_tapearm.bus import messages as m
 from aerial_tapearm.bus.guard import GuardedSubscriber
 from aerial_tapearm.bus.session import _PRIORITIES, declare_publisher, open_session
 
+from _machine import cpu_model  # benchmarks/_machine.py (the scripts run from this folder)
+
 VEHICLE_ID = "bench"
 TARGET_P99_S = 2e-3
 REPLY_TIMEOUT_S = 2.0
@@ -60,16 +62,6 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
 
 
 # ----------------------------------------------------------------------------- the echo process
@@ -172,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         "path": "ArmCommand on arm/command -> echo process -> ArmMeasurement on arm/measurement, both through guarded subscribers",
         "transport": "zenoh peer-to-peer, tcp/127.0.0.1, multicast scouting off",
         "qos": {"reliable": True, "congestion_control": "block", "priority": "interactive_high", "express": args.express},
-        "machine": {"cpu_count": os.cpu_count(), "cpu": _cpu_model(), "platform": platform.platform(),
+        "machine": {"cpu_count": os.cpu_count(), "cpu": cpu_model(), "platform": platform.platform(),
                     "python": platform.python_version(), "eclipse_zenoh": _zenoh_version(),
                     "load_average_1min": os.getloadavg()[0]},
         **result,

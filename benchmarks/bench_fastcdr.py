@@ -34,6 +34,8 @@ from rosbags.interfaces import Nodetype
 from aerial_tapearm.bus import messages as m
 from aerial_tapearm.bus.fastcdr import Codec, compile_codec
 
+from _machine import cpu_model  # benchmarks/_machine.py (the scripts run from this folder)
+
 TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/WrenchStamped", "tapearm_msgs/msg/SimTick",
          "tapearm_msgs/msg/TickAck", "tapearm_msgs/msg/RotorCommand", "tapearm_msgs/msg/ArmMeasurement")
 TARGET_US = 10.0
@@ -118,16 +120,6 @@ def bench_type(msgtype: str, repeats: int, number: int) -> dict[str, Any]:
     return out
 
 
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeats", type=int, default=15, help="timed repeats per measurement; the median is reported (default 15)")
@@ -145,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         "types": results,
         "target_us": TARGET_US,
         "odometry_meets_target": odom["fast_encode_us"] < TARGET_US and odom["fast_decode_us"] < TARGET_US,
-        "machine": {"cpu_count": os.cpu_count(), "cpu": _cpu_model(), "platform": platform.platform(),
+        "machine": {"cpu_count": os.cpu_count(), "cpu": cpu_model(), "platform": platform.platform(),
                     "python": platform.python_version(), "rosbags": version("rosbags"), "numpy": np.__version__,
                     "load_average_1min": os.getloadavg()[0]},
     }
