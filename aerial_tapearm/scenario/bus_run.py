@@ -278,6 +278,8 @@ def run_over_bus(
         if log is not None:
             log.info(msg, *a)
 
+    if timing == "realtime" and flying and log is not None:
+        log.warning("real time with a flying vehicle: its 2 ms rate loop over the bus may not keep up with the wall clock on this machine (docs/bus.md)")
     for n in nodes.values():
         n.start()
     say("bus on %s: nodes %s", endpoint, ", ".join(nodes))
