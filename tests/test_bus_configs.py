@@ -328,7 +328,8 @@ def test_arm_node_token_seen_through_router(plain_router: Router, sessions, spaw
 def test_credentials_refused_by_router_without_auth(plain_router: Router, tmp_path: Path) -> None:
     # A client carrying credentials does not fall back to no authentication.
     cfg = userpass_client(tmp_path / "client.json5", USER, PASSWORD)
-    refused("credentials, router without auth", lambda: open_session(cfg, connect=[plain_router.endpoint]))
+    text = refused("credentials, router without auth", lambda: open_session(cfg, connect=[plain_router.endpoint]))
+    assert str(cfg) in text and plain_router.endpoint in text, text  # the one line names the file and the endpoint
 
 
 # ----------------------------------------------------------------------------- user and password
@@ -441,7 +442,9 @@ def test_tls_router_refuses_clients_it_cannot_verify(tls_router: Router, tmp_pat
     }
     for i, (what, kwargs) in enumerate(cases.items()):
         cfg, connect = tls_client(tls_router, tmp_path / f"client-{i}.json5", **kwargs)
-        refused(what, lambda cfg=cfg, connect=connect: open_session(cfg, connect=connect))
+        text = refused(what, lambda cfg=cfg, connect=connect: open_session(cfg, connect=connect))
+        assert str(cfg) in text and connect[0] in text, (what, text)  # the one line names the file and the endpoint
     # A plain TCP client on the TLS port does not get through either.
     port = tls_router.endpoint.rsplit(":", 1)[1]
-    refused("plain tcp on the TLS port", lambda: open_session("loopback-peer", mode="client", connect=[f"tcp/127.0.0.1:{port}"], listen=[]))
+    text = refused("plain tcp on the TLS port", lambda: open_session("loopback-peer", mode="client", connect=[f"tcp/127.0.0.1:{port}"], listen=[]))
+    assert f"tcp/127.0.0.1:{port}" in text and "loopback-peer.json5" in text, text

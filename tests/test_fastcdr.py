@@ -514,8 +514,12 @@ def test_bad_encapsulation(msgtype: str) -> None:
     assert canon(codec.decode(bytearray(wire))) == canon(codec.decode(memoryview(wire))) == canon(flat)
 
 
-def _same_verdict_as_rosbags(codec: Codec, payload: bytes) -> None:
-    """The fast codec refuses a payload exactly when rosbags does (with FastCdrError), else decodes the same values."""
+def _same_verdict_as_rosbags(codec: Codec, payload: bytes) -> bool:
+    """The fast codec refuses a payload exactly when rosbags does (with FastCdrError), else decodes the same values.
+
+    Returns:
+        True when both decoded it, False when both refused it.
+    """
     try:
         ref = STORE.deserialize_cdr(payload, codec.msgtype)
     except Exception:  # noqa: BLE001 - rosbags raises SerdeError and friends
@@ -527,6 +531,7 @@ def _same_verdict_as_rosbags(codec: Codec, payload: bytes) -> None:
     assert (ref is None) == (got is None), payload.hex()
     if ref is not None:
         assert canon(got) == canon(flatten(ref, codec)), payload.hex()
+    return ref is not None
 
 
 def _string_offsets(codec: Codec, wire: bytes) -> dict[str, int]:
@@ -611,6 +616,7 @@ def test_fuzz_agrees_with_rosbags(msgtype: str) -> None:
     FastCdrError), and decodes what rosbags decodes to the same values."""
     rng = random.Random(f"fuzz {msgtype}")
     codec = compile_codec(msgtype)
+    verdicts = {True: 0, False: 0}
     for trial in range(300):
         _codec, wire, _flat = sample(msgtype, seed=trial % 7)
         bad = bytearray(wire)
@@ -623,4 +629,6 @@ def test_fuzz_agrees_with_rosbags(msgtype: str) -> None:
                 del bad[k:k + rng.randint(1, 8)]
             else:
                 bad[k:k] = bytes(rng.randrange(256) for _ in range(rng.randint(1, 8)))
-        _same_verdict_as_rosbags(codec, bytes(bad))
+        verdicts[_same_verdict_as_rosbags(codec, bytes(bad))] += 1
+    # the corruptions reach both verdicts, so both branches of the comparison were exercised
+    assert verdicts[True] > 0 and verdicts[False] > 0, verdicts
