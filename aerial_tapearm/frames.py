@@ -11,8 +11,12 @@ Frames:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from aerial_tapearm.control.rotation import quat_to_matrix, quat_to_matrix_t
 
 # Axis of the arm in the arm base frame, and the axis about which positive theta turns.
 ARM_AXIS_BASE = (0.0, 0.0, -1.0)
@@ -57,21 +61,13 @@ def body_to_world_t(q_wxyz: tuple[float, float, float, float], v_body: tuple[flo
     Returns:
         The vector in the world frame (ENU-like), same unit.
     """
-    w, x, y, z = q_wxyz
-    n = (w * w + x * x + y * y + z * z) ** 0.5
-    w, x, y, z = w / n, x / n, y / n, z / n
+    r0, r1, r2 = quat_to_matrix_t(*q_wxyz)
     a, b, c = v_body
-    return (
-        (1 - 2 * (y * y + z * z)) * a + 2 * (x * y - w * z) * b + 2 * (x * z + w * y) * c,
-        2 * (x * y + w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z - w * x) * c,
-        2 * (x * z - w * y) * a + 2 * (y * z + w * x) * b + (1 - 2 * (x * x + y * y)) * c,
-    )
+    return (r0[0] * a + r0[1] * b + r0[2] * c, r1[0] * a + r1[1] * b + r1[2] * c, r2[0] * a + r2[1] * b + r2[2] * c)
 
 
 def roll_pitch_tilt_deg(q_wxyz: ArrayLike) -> tuple[float, float, float]:
     """Roll, pitch (ZYX Euler angles) and tilt (angle of body z from world vertical) of an orientation, deg."""
-    import math
-
     w, x, y, z = (float(v) for v in np.asarray(q_wxyz, dtype=float).reshape(4))
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
@@ -80,16 +76,7 @@ def roll_pitch_tilt_deg(q_wxyz: ArrayLike) -> tuple[float, float, float]:
     return math.degrees(roll), math.degrees(pitch), math.degrees(tilt)
 
 
-def world_to_base_t(p_world_m: ArrayLike, base_position_world_m: ArrayLike, base_quat_wxyz: ArrayLike) -> NDArray[np.float64]:
+def world_to_body_m(p_world_m: ArrayLike, base_position_world_m: ArrayLike, base_quat_wxyz: ArrayLike) -> NDArray[np.float64]:
     """A world point in a body frame given that body's pose (position, orientation body to world), m."""
-    w, x, y, z = (float(v) for v in np.asarray(base_quat_wxyz, dtype=float).reshape(4))
-    n = (w * w + x * x + y * y + z * z) ** 0.5
-    w, x, y, z = w / n, x / n, y / n, z / n
-    r = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    r = quat_to_matrix(base_quat_wxyz)
     return r.T @ (np.asarray(p_world_m, dtype=float) - np.asarray(base_position_world_m, dtype=float))

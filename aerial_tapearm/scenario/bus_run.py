@@ -36,6 +36,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+import numpy as np
+
+from aerial_tapearm.control.flight import Setpoint
 from aerial_tapearm.errors import TapeArmError, UserError
 from aerial_tapearm.nodes.common import Mailbox
 from aerial_tapearm.scenario.mission import RunResult, TickView
@@ -367,9 +370,7 @@ def run_over_bus(
             n_cmd = len(out_cmd.commands)
             for i, c in enumerate(out_cmd.commands):
                 pub_cmd.put(m.encode_arm_command_fast(c, t_s, k, i, n_cmd))
-            from aerial_tapearm.control.flight import Setpoint
-
-            sp = Setpoint(*(_arr3(out_cmd.setpoint_world_m),), velocity_world_m_s=_arr3(out_cmd.setpoint_velocity_world_m_s))
+            sp = Setpoint(np.array(out_cmd.setpoint_world_m), velocity_world_m_s=np.array(out_cmd.setpoint_velocity_world_m_s))
             payload = m.encode(keys.VEHICLE_SETPOINT, m.setpoint_to_msg(t_s, sp, k, out_cmd.motors_enabled))
             last_setpoint[:] = [payload]
             pub_sp.put(payload)
@@ -397,12 +398,6 @@ def run_over_bus(
                      "restarts": restart_log, "sim": sim_summary}}
     arts = {"bus_log": "bus.mcap"} if record else {}
     return mission.finish(last_view_t, wall, plots=plots, extra=extra, artifacts=arts)
-
-
-def _arr3(v: tuple[float, float, float]) -> Any:
-    import numpy as np
-
-    return np.array(v, dtype=float)
 
 
 def _sim_summary(path: Path) -> dict[str, Any] | None:

@@ -35,7 +35,7 @@ from aerial_tapearm.errors import SpecError
 from aerial_tapearm.frames import (
     base_to_arm_plane,
     roll_pitch_tilt_deg,
-    world_to_base_t,
+    world_to_body_m,
 )
 from aerial_tapearm.scenario.checks import CheckResult, RunRecord, evaluate_checks
 from aerial_tapearm.scenario.spec import ScenarioSpec
@@ -334,7 +334,7 @@ class Mission:
         if target == "payload_above":
             p = p + np.array([0.0, 0.0, PAYLOAD_ABOVE_M])
         if not self.has_vehicle:
-            x, y = base_to_arm_plane(world_to_base_t(p, truth.arm_base_position_world_m, truth.arm_base_quat_wxyz))
+            x, y = base_to_arm_plane(world_to_body_m(p, truth.arm_base_position_world_m, truth.arm_base_quat_wxyz))
             return float(x), float(y)
         base = self.setpoint_world_m + self.mount_position_body_m
         x, y = base_to_arm_plane(p - base)

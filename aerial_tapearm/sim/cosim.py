@@ -22,7 +22,6 @@ from aerial_tapearm.arm.driver import ArmDriver, DriverConfig
 from aerial_tapearm.control.flight import MountWrench
 from aerial_tapearm.control.vehicle_control import VehicleControl, VehicleSample
 from aerial_tapearm.errors import SpecError
-from aerial_tapearm.frames import base_to_arm_plane, roll_pitch_tilt_deg
 from aerial_tapearm.sim.arm_backend import MujocoArmBackend
 from aerial_tapearm.sim.physics import ArmPhysics
 from aerial_tapearm.sim.world_options import WorldOptions
@@ -86,7 +85,6 @@ class CoSimulation:
         self._arm_bodies_no_payload = np.array([b for b in self._arm_bodies if b != payload_body])
         self._arm_geoms = np.array([g for g in range(self.model.ngeom) if int(self.model.geom_bodyid[g]) in set(int(b) for b in self._arm_bodies_no_payload)])
         mujoco.mj_forward(self.model, self.data)
-        self.payload_z0_m = float(self.payload.position_world_m[2]) if self.payload is not None else math.nan
         if self.vehicle is not None:
             self.setpoint_world_m = self.vehicle.position_world_m().copy()
         else:
@@ -177,19 +175,6 @@ class CoSimulation:
         # On the stand: the stand's frame is the arm base frame.
         return MountWrench(-self.arm.mount_force_n, -self.arm.mount_torque_nm)
 
-    def vehicle_position_world_m(self) -> np.ndarray:
-        return self.vehicle.position_world_m() if self.vehicle is not None else np.zeros(3)
-
-    def vehicle_velocity_world_m_s(self) -> np.ndarray:
-        return self.vehicle.velocity_world_m_s() if self.vehicle is not None else np.zeros(3)
-
-    def vehicle_quat_wxyz(self) -> np.ndarray:
-        return self.vehicle.quat_wxyz() if self.vehicle is not None else np.array([1.0, 0.0, 0.0, 0.0])
-
-    def vehicle_roll_pitch_tilt_deg(self) -> tuple[float, float, float]:
-        """Roll, pitch and tilt (angle of body z from vertical) of the vehicle, deg."""
-        return roll_pitch_tilt_deg(self.vehicle_quat_wxyz())
-
     def vehicle_sample(self) -> VehicleSample | None:
         """The vehicle's sensors now (None on a test stand)."""
         return self.vehicle.sample() if self.vehicle is not None else None
@@ -243,13 +228,6 @@ class CoSimulation:
         if self.payload is None or self.gripper is None:
             return False
         return bool(self.gripper.holding)
-
-    def world_to_arm_plane_m(self, p_world_m: np.ndarray) -> tuple[float, float]:
-        """A world point in the arm plane (x across, y along the undeflected arm), m."""
-        r = self.data.xmat[self._base_body].reshape(3, 3)
-        p_base = r.T @ (np.asarray(p_world_m) - self.data.xpos[self._base_body])
-        x, y = base_to_arm_plane(p_base)
-        return float(x), float(y)
 
     def video_writer(self, path: Path) -> Any:
         """A video writer that captures frames of this simulation at 30 fps of simulated time."""

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aerial_tapearm.control.disturbance import DrydenGust, Wind, drag_force_world_n
-from aerial_tapearm.control.flight import MountWrench, VehicleState
+from aerial_tapearm.control.flight import MountWrench
 from aerial_tapearm.control.vehicle_control import VehicleSample
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.sim.physics import ArmPhysics
@@ -87,10 +87,6 @@ class QuadrotorPhysics:
     def rates_body_rad_s(self) -> Array:
         """Angular velocity, body frame (FLU), rad/s."""
         return self._read(self._gyro)
-
-    def state(self) -> VehicleState:
-        """The controller's view of the vehicle (ground truth from the sensors)."""
-        return VehicleState.of(self.position_world_m(), self.velocity_world_m_s(), self.quat_wxyz(), self.rates_body_rad_s())
 
     def mount_wrench(self, arm: ArmPhysics) -> MountWrench:
         """The wrench the arm puts on the vehicle at the mount, body frame (the mount is aligned with the body)."""
