@@ -1,6 +1,6 @@
 """What a scenario's world is, from the spec files alone: its options, and the facts every participant needs without a physics model.
 
-:class:`WorldOptions` (payload, shelf, wind and gusts) belongs to the world; :class:`AutopilotOptions`
+:class:`WorldOptions` (payload, shelf, bar, wind and gusts) belongs to the world; :class:`AutopilotOptions`
 (which autopilot flies, the mount-wrench feedforward) to what flies the vehicle. :func:`world_facts`
 computes the tool length and mass, the carried mass, gravity in the arm plane and the loop periods from
 the vehicle's and the arm's specs, so a launcher or a companion-side node never compiles a MuJoCo model;
@@ -34,6 +34,10 @@ class WorldOptions:
         gust_intensity_m_s: RMS of the Dryden gusts, m/s (0: none).
         arm_drag: The air's drag acts on the tape, the gripper and the payload too (:mod:`aerial_tapearm.sim.air`);
             False leaves it on the vehicle's body only.
+        bar: Place a fixed horizontal roller bar, along the world's y on two posts, to press the tape against
+            (:func:`aerial_tapearm.sim.props.bar_mjcf`).
+        bar_position_m: The bar's centre, world (x, y, z), m.
+        bar_radius_m: Its radius, m.
     """
 
     payload_kg: float = 0.0
@@ -43,6 +47,9 @@ class WorldOptions:
     wind_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gust_intensity_m_s: float = 0.0
     arm_drag: bool = True
+    bar: bool = False
+    bar_position_m: tuple[float, float, float] = (1.0, 0.0, 1.0)
+    bar_radius_m: float = 0.015
 
 
 GPS_RECEIVERS = ("standard", "rtk")  # a SITL autopilot's GPS receiver (aerial_tapearm.sim.sensors.gps_receiver_noise)

@@ -36,6 +36,13 @@ class GroundTruth:
         vehicle_position_world_m: The vehicle's true centre of mass, world, m (NaN on a test stand). A SITL
             autopilot's odometry is its estimate; the checks measure the vehicle against this.
         vehicle_quat_wxyz: Its true orientation, body to world, (w, x, y, z) (NaN on a test stand).
+        tape_contact_station_m: When the world touches one proximal tape segment alone (a side contact), the
+            contact's distance from the arm base along the base's axis, m (NaN otherwise).
+        tape_contact_deflection_m: The tape's centre line there, off the base's axis along the arm plane's x, m
+            (NaN without a side contact).
+        tape_contact_statics_n: The force the tape's statics gives for that deflection at that station, with the
+            rest of the arm hanging beyond it (:func:`aerial_tapearm.arm.tape.side_contact_force_n`), N (NaN
+            without a side contact); checked against ``tape_contact_force_n``.
     """
 
     vehicle_on_ground: bool
@@ -52,6 +59,14 @@ class GroundTruth:
     arm_swing_deg: float = 0.0
     vehicle_position_world_m: tuple[float, float, float] = NAN3
     vehicle_quat_wxyz: tuple[float, float, float, float] = (math.nan, math.nan, math.nan, math.nan)
+    tape_contact_station_m: float = math.nan
+    tape_contact_deflection_m: float = math.nan
+    tape_contact_statics_n: float = math.nan
+
+    @property
+    def has_tape_side_contact(self) -> bool:
+        """The world touches one proximal tape segment alone: the side-contact fields are known."""
+        return not math.isnan(self.tape_contact_statics_n)
 
     @property
     def has_vehicle(self) -> bool:

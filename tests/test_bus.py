@@ -116,7 +116,8 @@ def samples() -> dict[str, tuple[str, object]]:
         keys.SIM_GROUND_TRUTH: (k.sim_ground_truth, m.ground_truth_to_msg(t, GroundTruth(
             vehicle_on_ground=False, has_payload=True, payload_position_world_m=(0.12, 0.0, 0.03), payload_grasp_point_world_m=(0.12, 0.0, 0.05),
             payload_held=True, arm_lowest_z_m=0.04, arm_ground_contacts=2, arm_base_position_world_m=(0.0, 0.0, 1.1),
-            arm_base_quat_wxyz=(1.0, 0.0, 0.0, 0.0)), tick=7)),
+            arm_base_quat_wxyz=(1.0, 0.0, 0.0, 0.0), tape_contact_force_n=1.1, tape_contact_station_m=0.48, tape_contact_deflection_m=-0.012,
+            tape_contact_statics_n=1.05), tick=7)),
         keys.SIM_ACK: (k.ack("arm"), m.ack_msg(7, t, "arm", compute_s=0.0004)),
         keys.NODE_STATUS: (k.status("arm"), node_status_msg("arm", t, [], tick=7)),
         keys.LINK_STATUS: (k.link_status("mavlink"), m.link_status_msg(t, "mavlink", "autopilot", "udpin:127.0.0.1:14030", connected=False,

@@ -82,6 +82,29 @@ def test_a_lengthened_segment_keeps_colliding() -> None:
     np.testing.assert_allclose(m.geom_aabb[g, 3:], half)
 
 
+def test_a_lengthened_tape_body_keeps_the_collision_tree_mujoco_compiles_for_its_length() -> None:
+    """The broad and mid phases test each body's collision tree (``bvh_aabb``, in its inertial frame), which the
+    compiler builds once: grown at run time to l1 = 0.7 m, l2 = 0.3 m, every tape body's tree is the one MuJoCo
+    compiles for a model built at those lengths (1e-9 m). A stale tree of the reference lengths (a 19 mm box for
+    a 175 mm segment) dropped a side contact beyond it in one control tick out of 18."""
+    spec = load_vehicle_spec("test_stand")
+    grown = ArmPhysics(*_compiled(build_scene(spec)), spec.arm)
+    grown.set_configuration(0.7, 0.3, 0.0)
+    built = ArmPhysics(*_compiled(build_scene(spec, l1_ref_m=0.7, l2_ref_m=0.3)), spec.arm)
+    built.set_configuration(0.7, 0.3, 0.0)
+    names = ["arm_base", "pinch_link", *(f"{s}_{k}" for s in ("prox", "dist") for k in range(1, spec.arm.model.segments_per_section + 1))]
+    for name in names:
+        a, b = grown.model.body(name).id, built.model.body(name).id
+        assert grown.model.body_bvhnum[a] == built.model.body_bvhnum[b] == 1, name
+        np.testing.assert_allclose(grown.model.bvh_aabb[grown.model.body_bvhadr[a]], built.model.bvh_aabb[built.model.body_bvhadr[b]], atol=1e-9, err_msg=name)
+    assert built.model.bvh_aabb[built.model.body_bvhadr[built.model.body("prox_2").id], 5] == pytest.approx(0.7 / 4 / 2)
+
+
+def _compiled(xml: str) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    model = mujoco.MjModel.from_xml_string(xml)
+    return model, mujoco.MjData(model)
+
+
 def test_a_stop_pressed_against_the_proximal_tape_carries_3_ei_delta_over_a_cubed() -> None:
     """Gravity off, cables slack, l1 = 0.6 m (4 segments of h = 0.15 m): a frictionless stop at a = 3 h = 0.45 m
     from the base moves in until it holds the tape delta = 15 mm off its straight line (the root moment,

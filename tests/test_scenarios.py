@@ -29,7 +29,10 @@ WINDY_MAX_POSITION_ERROR_M = 0.6
 MAX_CABLE_TENSION_N = 40.0
 PAPER_TIP_ERROR_M = 0.005
 PAPER_TIP_ERROR_MOVING_M = 0.01
-SLOW_SCENARIOS = {"stow", "deploy", "grasp", "grasp_crevice", "retract", "deploy_wind"}  # flights: seconds to tens of seconds each
+# - a tape pressed from the side carries the statics' force within 8 %: the 4-segment chain is up to 4 % stiffer
+#   than the continuous tape, the soft contact's penetration takes up to 4 % off (docs/tape.md)
+CONTACT_STATICS_ERROR = 0.08
+SLOW_SCENARIOS = {"stow", "deploy", "grasp", "grasp_crevice", "retract", "deploy_wind", "press_bar"}  # flights: seconds to tens of seconds each
 
 
 def _params() -> list:
@@ -55,6 +58,8 @@ def test_scenario_passes(path: Path, tmp_path: Path) -> None:
         if check.kind == "tip_error_m":
             limit = PAPER_TIP_ERROR_M if check.params.get("at_step") else PAPER_TIP_ERROR_MOVING_M
             assert measured[check.name] is not None and measured[check.name] <= limit, (check.name, measured[check.name], limit)
+        if check.kind == "tape_contact_statics":
+            assert measured[check.name] is not None and measured[check.name] <= CONTACT_STATICS_ERROR, (check.name, measured[check.name])
     failed = [c for c in s["checks"] if not c["passed"]]
     assert s["passed"], f"{s['failure']} {failed}"
     assert SUMMARY_KEYS <= set(s)

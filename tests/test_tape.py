@@ -248,3 +248,30 @@ def test_base_spring_between_pinned_and_clamped() -> None:
     assert dead_alone < math.pi**2 * ei / (4 * L**2)
     assert T.directed_buckling_load_n(ei, L, L, 1.01 * dead_alone, base_stiffness_nm_rad=0.05) == 0.0
     assert T.directed_buckling_load_n(ei, L, L, 0.99 * dead_alone, base_stiffness_nm_rad=0.05) > 0.0
+
+
+def test_side_contact_force_is_the_cantilevers_and_the_beam_columns_closed_forms() -> None:
+    """side_contact_force_n against three closed forms (1e-9 relative: the series is summed to 1e-17):
+    - nothing hanging: the cantilever's F = 3 EI delta / a^3;
+    - a weight N hanging at the contact, along the tape: the tension beam-column F = N delta / (a - tanh(ka) / k),
+      k^2 = N / EI (Timoshenko & Gere sec. 1.11); the same pushed, N < 0: F = N delta / (a - tan(ka) / k);
+    - a lateral weight W_w at the contact: it adds to the contact's force one for one (F + W_w holds the tape).
+    And a lateral weight hanging c beyond the contact loads the tape with its force and its moment W_w c:
+    delta = (F + W_w) a^3 / (3 EI) + W_w c a^2 / (2 EI), the cantilever's superposition."""
+    ei, a, delta = 2.3845, 0.48, 0.012
+    assert T.side_contact_force_n(ei, a, delta) == pytest.approx(3 * ei * delta / a**3, rel=1e-12)
+    for n in (0.5, 1.92, 8.0):
+        k = math.sqrt(n / ei)
+        assert T.side_contact_force_n(ei, a, delta, (n, 0.0), (a, delta)) == pytest.approx(n * delta / (a - math.tanh(k * a) / k), rel=1e-9)
+        push = -n / 4  # below the tape's buckling load, pi^2 EI / (4 a^2) = 25.5 N
+        kc = math.sqrt(-push / ei)
+        assert T.side_contact_force_n(ei, a, delta, (push, 0.0), (a, delta)) == pytest.approx(push * delta / (a - math.tan(kc * a) / kc), rel=1e-9)
+    w = 0.3
+    assert T.side_contact_force_n(ei, a, delta, (0.0, w), (a, delta)) == pytest.approx(3 * ei * delta / a**3 - w, rel=1e-12)
+    # a lateral weight hanging c beyond the contact (nothing along the tape): a force W_w and a moment W_w c at a
+    c = 0.2
+    f = T.side_contact_force_n(ei, a, delta, (0.0, w), (a + c, 0.0))
+    assert delta == pytest.approx((f + w) * a**3 / (3 * ei) + w * c * a**2 / (2 * ei), rel=1e-12)
+    assert f == pytest.approx(3 * ei * delta / a**3 - w - 1.5 * w * c / a, rel=1e-12)
+    with pytest.raises(ValueError, match="station_m"):
+        T.side_contact_force_n(ei, 0.0, delta)

@@ -464,6 +464,64 @@ def bend_statics(
     return BendStatics(tension, side, abs(restoring), compression, p_cr, prox_compression, p_cr_prox, pulls, prox_pull)
 
 
+def side_contact_force_n(
+    ei_nm2: float,
+    station_m: float,
+    deflection_m: float,
+    hanging_weight_n: tuple[float, float] = (0.0, 0.0),
+    hanging_com_m: tuple[float, float] = (0.0, 0.0),
+) -> float:
+    """Side force that holds a clamped tape deflected at one station, with what hangs beyond it, N.
+
+    The tape (stiffness EI) is clamped at its root, x = 0, and a smooth contact at the station x = a holds its
+    centre line a lateral distance ``deflection_m`` (delta) off its straight line. What lies beyond the
+    contact (the rest of the tape, the node, the distal section, the tip and what it carries) is taken as one
+    rigid body B hanging from the tape at a: its weight W = (W_x, W_w) (along the tape, towards the tip, and
+    lateral, along +delta) acts at its centre of mass (x_B, w_B). With N = W_x the tension between root and
+    contact, the beam-column equation (Timoshenko & Gere, *Theory of Elastic Stability*, sec. 1.11)
+
+        EI w'' - N w = G (a - x) + W_w (x_B - a) - N w_B,    G = F + W_w,    w(0) = w'(0) = 0,  w(a) = delta
+
+    gives G = (EI delta - H f2) / f1, H = W_w (x_B - a) - N w_B, with f1 = (a cosh ka - sinh(ka) / k) / k^2
+    and f2 = (cosh ka - 1) / k^2, k^2 = N / EI (the same series in k^2 for a compressed tape, N < 0). With
+    nothing hanging it is the cantilever's 3 EI delta / a^3. The tape's own weight between root and contact is
+    left out (it adds a tension of at most its weight, 0.05 kg/m, against what hangs below).
+
+    Args:
+        ei_nm2: Bending stiffness of the tape, N m^2.
+        station_m: Distance a of the contact from the root along the tape, m (> 0).
+        deflection_m: The centre line's lateral offset at the contact, m (signed, along w).
+        hanging_weight_n: (W_x, W_w): the weight of what lies beyond the contact, along the tape (towards the
+            tip) and along w, N.
+        hanging_com_m: (x_B, w_B): its centre of mass from the root, along the tape and along w, m.
+
+    Returns:
+        The contact's force F along w, N (of the sign of the deflection when nothing hangs).
+
+    Raises:
+        ValueError: ``station_m`` or ``ei_nm2`` is not positive.
+    """
+    a = float(station_m)
+    if not a > 0.0 or not ei_nm2 > 0.0:
+        raise ValueError(f"station_m = {station_m!r} and ei_nm2 = {ei_nm2!r} must be positive")
+    wx, ww = (float(v) for v in hanging_weight_n)
+    xb, wb = (float(v) for v in hanging_com_m)
+    u = wx / ei_nm2  # k^2, negative in compression: the series below are entire in it
+    f1 = f2 = 0.0
+    term = a * a / 2.0  # u^(n-1) a^(2n) / (2n)!
+    for n in range(1, 40):
+        if n > 1:
+            term *= u * a * a / ((2 * n - 1) * (2 * n))
+        t2 = term
+        t1 = term * a * (1.0 - 1.0 / (2 * n + 1))  # u^(n-1) a^(2n+1) (1/(2n)! - 1/(2n+1)!)
+        f1 += t1
+        f2 += t2
+        if abs(t1) < 1e-17 * abs(f1):
+            break
+    h = ww * (xb - a) - wx * wb
+    return (ei_nm2 * float(deflection_m) - h * f2) / f1 - ww
+
+
 def tape_summary(spec: ArmSpec) -> dict[str, float]:
     """Derived tape quantities of a spec, with units in the keys (for the CLI and the docs)."""
     tape = spec.tape

@@ -549,7 +549,16 @@ def ground_truth_to_msg(t_s: float, truth: GroundTruth, tick: int = 0) -> Any:
         arm_lowest_z_m=float(truth.arm_lowest_z_m), arm_ground_contacts=int(truth.arm_ground_contacts), arm_base=base,
         vehicle_body_ground_contacts=int(truth.vehicle_body_ground_contacts), tape_contact_force_n=float(truth.tape_contact_force_n),
         arm_swing_deg=float(truth.arm_swing_deg), has_vehicle=truth.has_vehicle, vehicle=vehicle,
+        has_tape_side_contact=truth.has_tape_side_contact, **_side_contact(truth),
     )
+
+
+def _side_contact(truth: GroundTruth) -> dict[str, float]:
+    """The side-contact fields of a ground truth as a message carries them (0 without a side contact: the bus has no NaN)."""
+    if not truth.has_tape_side_contact:
+        return {"tape_contact_station_m": 0.0, "tape_contact_deflection_m": 0.0, "tape_contact_statics_n": 0.0}
+    return {"tape_contact_station_m": float(truth.tape_contact_station_m), "tape_contact_deflection_m": float(truth.tape_contact_deflection_m),
+            "tape_contact_statics_n": float(truth.tape_contact_statics_n)}
 
 
 def ground_truth_from_msg(msg: Any) -> tuple[int, GroundTruth]:
@@ -569,6 +578,8 @@ def ground_truth_from_msg(msg: Any) -> tuple[int, GroundTruth]:
         arm_swing_deg=float(msg.arm_swing_deg),
         vehicle_position_world_m=v3(msg.vehicle.position) if msg.has_vehicle else nan3,
         vehicle_quat_wxyz=(float(vo.w), float(vo.x), float(vo.y), float(vo.z)) if msg.has_vehicle else (math.nan,) * 4,  # type: ignore[arg-type]
+        **(dict(tape_contact_station_m=float(msg.tape_contact_station_m), tape_contact_deflection_m=float(msg.tape_contact_deflection_m),
+                tape_contact_statics_n=float(msg.tape_contact_statics_n)) if msg.has_tape_side_contact else {}),
     )
 
 
@@ -779,7 +790,7 @@ def encode_ground_truth_fast(t_s: float, truth: GroundTruth, tick: int = 0) -> b
         float(pg[0]), float(pg[1]), float(pg[2]), bool(truth.payload_held), float(truth.arm_lowest_z_m), int(truth.arm_ground_contacts),
         float(bp[0]), float(bp[1]), float(bp[2]), float(x), float(y), float(z), float(w), int(truth.vehicle_body_ground_contacts),
         float(truth.tape_contact_force_n), float(truth.arm_swing_deg), has_vehicle, float(vp[0]), float(vp[1]), float(vp[2]),
-        float(vx), float(vy), float(vz), float(vw)))
+        float(vx), float(vy), float(vz), float(vw), truth.has_tape_side_contact, *_side_contact(truth).values()))
 
 
 def encode_clock_fast(t_s: float) -> bytes:
@@ -902,7 +913,8 @@ def decode_ground_truth_fast(payload: bytes | bytearray | memoryview, schema: st
         payload_grasp_point_world_m=(f[9], f[10], f[11]) if has else nan3, payload_held=bool(f[12]), arm_lowest_z_m=f[13],
         arm_ground_contacts=int(f[14]), arm_base_position_world_m=(f[15], f[16], f[17]), arm_base_quat_wxyz=(f[21], f[18], f[19], f[20]),
         vehicle_body_ground_contacts=int(f[22]), tape_contact_force_n=f[23], arm_swing_deg=f[24],
-        vehicle_position_world_m=(f[26], f[27], f[28]) if f[25] else nan3, vehicle_quat_wxyz=(f[32], f[29], f[30], f[31]) if f[25] else (math.nan,) * 4)
+        vehicle_position_world_m=(f[26], f[27], f[28]) if f[25] else nan3, vehicle_quat_wxyz=(f[32], f[29], f[30], f[31]) if f[25] else (math.nan,) * 4,
+        **(dict(tape_contact_station_m=f[34], tape_contact_deflection_m=f[35], tape_contact_statics_n=f[36]) if f[33] else {}))
 
 
 def decode_actuators_stamped(payload: bytes | bytearray | memoryview, schema: str | None = None) -> tuple[int, float, ActuatorCommand]:

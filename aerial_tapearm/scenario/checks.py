@@ -287,8 +287,62 @@ class MaxCableTension(Check):
         return (float(tension[mask].max()), "") if mask.any() else (math.nan, "empty window")
 
 
+class TapeFolded(Check):
+    """Time the tape spent folded (the driver's ``fold`` fault), s: a limit of 0 asks that it never folds."""
+
+    kind, unit = "tape_folded_s", "s"
+    params = dict(_WINDOW) | {"phase": Param("str", default="all", choices=PHASES)}
+
+    def measure(self, rec: RunRecord) -> tuple[float, str]:
+        c = rec.channels
+        mask = rec.window(self.p["phase"], self.p["during"])
+        if not mask.any():
+            return math.nan, "empty window"
+        folded = np.asarray(c["tape_folded"], dtype=bool) & mask
+        if not folded.any():
+            return 0.0, ""
+        t = c["t_s"]
+        dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+        return float(folded.sum() * dt), f"first at t = {t[folded][0]:.2f} s"
+
+
+class TapeContactStatics(Check):
+    """The tape's contact force against its statics, while the world presses one proximal segment from the side.
+
+    Over the window, the mean contact force on the tape against the mean of what the statics gives for the
+    measured deflection at the measured station, with the rest of the arm hanging beyond it
+    (:func:`aerial_tapearm.arm.tape.side_contact_force_n`): the relative difference |F / F_statics - 1|.
+    The window must be a side contact throughout (90 % of its ticks) and press at least ``min_force_n``.
+    """
+
+    kind, unit = "tape_contact_statics", "fraction"
+    params = {
+        "during": Param("str", doc="the step label the tape is held pressed in"),
+        "min_force_n": Param("float", 0.0, 1000.0, default=0.2, doc="the mean contact force must be at least this, N"),
+    }
+
+    def measure(self, rec: RunRecord) -> tuple[float, str]:
+        c = rec.channels
+        mask = rec.window(None, self.p["during"])
+        if not mask.any():
+            return math.nan, "empty window"
+        statics = c["tape_contact_statics_n"][mask]
+        side = np.isfinite(statics)
+        if side.sum() < 0.9 * mask.sum():
+            return math.nan, f"a side contact on the proximal tape in {int(side.sum())} of {int(mask.sum())} ticks (at least 90 % needed)"
+        force = float(c["tape_contact_force_n"][mask][side].mean())
+        expected = float(statics[side].mean())
+        station = float(c["tape_contact_station_m"][mask][side].mean())
+        deflection = float(c["tape_contact_deflection_m"][mask][side].mean())
+        detail = f"{force:.3f} N against {expected:.3f} N from the statics, deflection {abs(deflection) * 1e3:.1f} mm at {station:.3f} m"
+        if force < self.p["min_force_n"]:
+            return math.nan, f"{detail}: below the {self.p['min_force_n']:g} N the check asks for"
+        return abs(force / expected - 1.0), detail
+
+
 CHECKS: dict[str, type[Check]] = {
-    cls.kind: cls for cls in (MaxTilt, MaxArmSwing, MaxPositionError, ArmLengthError, ArmStowed, GroundClearance, ObjectHeld, ObjectLift, ThetaHold, L1Hold, TipError, MaxCableTension)
+    cls.kind: cls for cls in (MaxTilt, MaxArmSwing, MaxPositionError, ArmLengthError, ArmStowed, GroundClearance, ObjectHeld, ObjectLift, ThetaHold, L1Hold, TipError, MaxCableTension,
+                              TapeContactStatics, TapeFolded)
 }
 
 

@@ -1,4 +1,4 @@
-"""PNG plots of a scenario run: vehicle position and attitude, l1/l2/theta, mount wrench, cable tensions."""
+"""PNG plots of a scenario run: vehicle position and attitude, l1/l2/theta, mount wrench, cable tensions, and the tape's side contact."""
 
 from __future__ import annotations
 
@@ -37,7 +37,8 @@ def _finish(fig, axes, rec: RunRecord, path: Path) -> Path:  # type: ignore[no-u
 
 
 def plot_run(rec: RunRecord, out_dir: str | Path, title: str) -> list[Path]:
-    """Write vehicle.png, arm.png, wrench.png and cables.png into ``out_dir``; returns their paths."""
+    """Write vehicle.png, arm.png, wrench.png and cables.png into ``out_dir`` (and contact.png when the world pressed the
+    tape's side); returns their paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     c = rec.channels
@@ -93,4 +94,15 @@ def plot_run(rec: RunRecord, out_dir: str | Path, title: str) -> list[Path]:
     ax[0].set_ylabel("tension (N)")
     ax[0].legend(fontsize=7)
     paths.append(_finish(fig, ax, rec, out / "cables.png"))
+
+    statics = c.get("tape_contact_statics_n")
+    if statics is not None and np.isfinite(statics).any():  # the world pressed the tape's side: contact.png
+        plt, fig, ax = _figure(2, f"{title}: the tape's contact with the world")
+        ax[0].plot(t, c["tape_contact_force_n"], label="contact force (measured)")
+        ax[0].plot(t, statics, "--", label="statics at the measured deflection")
+        ax[0].set_ylabel("force (N)")
+        ax[0].legend(fontsize=7)
+        ax[1].plot(t, np.abs(c["tape_contact_deflection_m"]) * 1e3, color="tab:green")
+        ax[1].set_ylabel("deflection (mm)")
+        paths.append(_finish(fig, ax, rec, out / "contact.png"))
     return paths

@@ -146,6 +146,9 @@ WORLD_PARAMS: dict[str, Param] = {
     "wind_m_s": Param("vec3", -30.0, 30.0, default=(0.0, 0.0, 0.0), doc="constant wind, world frame, m/s"),
     "gust_intensity_m_s": Param("float", 0.0, 10.0, default=0.0, doc="RMS gust speed (Dryden), m/s"),
     "arm_drag": Param("bool", default=True, doc="the air's drag acts on the tape, gripper and payload too (false: the vehicle's body only)"),
+    "bar": Param("bool", default=False, doc="a fixed horizontal roller bar (along world y, on two posts) to press the tape against"),
+    "bar_position_m": Param("vec3", -50.0, 50.0, default=(1.0, 0.0, 1.0), doc="the bar's centre, world (x, y, z), m"),
+    "bar_radius_m": Param("float", 0.002, 0.2, default=0.015, doc="the bar's radius, m"),
 }
 
 AUTOPILOT_PARAMS: dict[str, Param] = {

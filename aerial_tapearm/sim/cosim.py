@@ -18,6 +18,7 @@ from typing import Any
 
 import mujoco
 
+from aerial_tapearm.arm.tape import pair_ei_nm2
 from aerial_tapearm.control.flight import MountWrench
 from aerial_tapearm.control.vehicle_control import VehicleSample
 from aerial_tapearm.errors import SpecError
@@ -68,7 +69,7 @@ class CoSimulation:
         self.vehicle = built.make_vehicle(self.model, self.data, self.world, seed)
         self.has_vehicle = self.vehicle is not None
         self.block_steps = int(self.vehicle.spec.loop_divisors()["rate"]) if self.vehicle is not None else max(1, int(round(BLOCK_S / self.dt_s)))
-        self.truth = GroundTruthProbe(self.model, self.data, self.vehicle, self.gripper, self.payload)
+        self.truth = GroundTruthProbe(self.model, self.data, self.vehicle, self.gripper, self.payload, tape_ei_nm2=pair_ei_nm2(self.arm_spec.tape))
         mujoco.mj_forward(self.model, self.data)
 
     def make_backend(self) -> MujocoArmBackend:

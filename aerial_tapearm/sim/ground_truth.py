@@ -13,6 +13,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from aerial_tapearm.arm.tape import side_contact_force_n
 from aerial_tapearm.truth import NAN3, GroundTruth
 
 
@@ -37,8 +38,10 @@ class GroundTruthProbe:
         payload: Its payload (None without one).
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, vehicle: Any = None, gripper: Any = None, payload: Any = None) -> None:
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, vehicle: Any = None, gripper: Any = None, payload: Any = None,
+                 tape_ei_nm2: float | None = None) -> None:
         self.model, self.data = model, data
+        self.tape_ei_nm2 = tape_ei_nm2
         self.vehicle, self.gripper, self.payload = vehicle, gripper, payload
         self._base_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "arm_base")
         self._ground_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
@@ -54,6 +57,10 @@ class GroundTruthProbe:
         self._tape_geoms = np.array([g for g in self._arm_geoms if names[g].endswith("_tape")], dtype=int)
         # membership of each geom set, over the geom ids plus one False entry last (for -1): a lookup per contact
         self._arm_mask, self._vehicle_body_mask, self._tape_mask = (self._member_mask(g) for g in (self._arm_geoms, self._vehicle_body_geoms, self._tape_geoms))
+        # a proximal segment's geom -> (its body, the bodies beyond it): what hangs below a side contact on it
+        self._beyond = {int(g): (int(model.geom_bodyid[g]), np.array([b for b in _subtree(model, int(model.geom_bodyid[g])) if b != int(model.geom_bodyid[g])
+                                                                      and b != payload_body], dtype=int))
+                        for g in self._tape_geoms if names[g].startswith("prox_")}
         self._wrench = np.zeros(6)
         self._tip_site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tip")
 
@@ -73,7 +80,7 @@ class GroundTruthProbe:
             arm_base_position_world_m=(float(xp[0]), float(xp[1]), float(xp[2])),
             arm_base_quat_wxyz=(float(xq[0]), float(xq[1]), float(xq[2]), float(xq[3])),
             vehicle_body_ground_contacts=self._ground_contacts(self._vehicle_body_mask),
-            tape_contact_force_n=self.tape_contact_force_n(),
+            **self._tape_contact(),
             arm_swing_deg=self.arm_swing_deg(),
             **self._vehicle_pose(),
         )
@@ -119,20 +126,71 @@ class GroundTruthProbe:
         at two points); the largest sum over the segments is returned. Read at each call (once per
         control tick in a scenario): a peak between two reads is not seen.
         """
+        return self._tape_contact()["tape_contact_force_n"]
+
+    def _tape_contact(self) -> dict[str, float]:
+        """The tape's contact with the world: the largest force on one segment (:meth:`tape_contact_force_n`) and,
+        when the world touches one proximal segment alone, where and how far it holds the tape off its line, and
+        the force the statics gives for that (:func:`~aerial_tapearm.arm.tape.side_contact_force_n`).
+
+        The station is the contact's distance from the arm base along the base's axis; the deflection is the
+        tape's centre line there, off the base's axis across the tape's face, signed along the base's x (the arm
+        plane's x). What hangs beyond the contact is the rest of the arm as it stands (tape, node, distal section,
+        tip, gripper; not a payload), with its weight in the base frame, so the vehicle's tilt is in it.
+        """
+        out = {"tape_contact_force_n": 0.0, "tape_contact_station_m": math.nan, "tape_contact_deflection_m": math.nan, "tape_contact_statics_n": math.nan}
         n = int(self.data.ncon)
         if n == 0 or self._tape_geoms.size == 0:
-            return 0.0
+            return out
         geoms = self.data.contact.geom[:n]
         on_tape = self._tape_mask[geoms]
         rows = np.flatnonzero(on_tape.any(axis=1))
         if rows.size == 0:
-            return 0.0
+            return out
         per_geom: dict[int, float] = {}
+        point = np.zeros(3)
+        normal = np.zeros(3)
         for i in rows:
             mujoco.mj_contactForce(self.model, self.data, int(i), self._wrench)
-            g = int(geoms[i, 0] if on_tape[i, 0] else geoms[i, 1])  # tape never touches tape: one side is the tape
-            per_geom[g] = per_geom.get(g, 0.0) + float(self._wrench[0])  # the first component is the normal force
-        return max(per_geom.values())
+            first = bool(on_tape[i, 0])
+            g = int(geoms[i, 0] if first else geoms[i, 1])  # tape never touches tape: one side is the tape
+            f = float(self._wrench[0])  # the first component is the normal force
+            per_geom[g] = per_geom.get(g, 0.0) + f
+            point += f * self.data.contact.pos[i]
+            normal += (f if first else -f) * self.data.contact.frame[i, :3]  # the frame's normal points from geom 0 to geom 1
+        out["tape_contact_force_n"] = force = max(per_geom.values())
+        if self.tape_ei_nm2 is None or len(per_geom) != 1 or g not in self._beyond or force <= 0.0:
+            return out
+        point /= force
+        m, d = self.model, self.data
+        base = d.xpos[self._base_body]
+        r = d.xmat[self._base_body].reshape(3, 3)
+        along, across = -r[:, 2], r[:, 0]  # the arm runs along the base's -z and bends in its x-z plane
+        station = float((point - base) @ along)
+        side = 1.0 if float(normal @ across) > 0.0 else -1.0  # the world lies on this side of the tape
+        face = float(m.geom_size[g, 0])  # the segment's half depth, across its face
+        deflection = float((point - base) @ across) - side * face
+        # what hangs beyond the contact: the bodies beyond the segment, and the segment's part past the station
+        body, beyond = self._beyond[g]
+        masses = m.body_mass[beyond]
+        mass = float(masses.sum())
+        moment = masses @ d.xipos[beyond]
+        axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
+        ends = d.geom_xpos[g] + np.outer((1.0, -1.0), axis * m.geom_size[g, 2])
+        far = ends[int(np.argmax((ends - base) @ along))]
+        near_station = base + station * along + deflection * across
+        length = 2.0 * float(m.geom_size[g, 2])
+        part = float(np.clip(float((far - base) @ along) - station, 0.0, length)) / length * float(m.body_mass[body])
+        mass += part
+        moment = moment + part * (near_station + far) / 2.0
+        if mass <= 0.0:
+            return out
+        com = moment / mass - base
+        gravity = m.opt.gravity
+        statics = side_contact_force_n(self.tape_ei_nm2, station, deflection, (mass * float(gravity @ along), mass * float(gravity @ across)),
+                                       (float(com @ along), float(com @ across)))
+        out.update(tape_contact_station_m=station, tape_contact_deflection_m=deflection, tape_contact_statics_n=abs(statics))
+        return out
 
     def _ground_contacts(self, mask: np.ndarray) -> int:
         """Number of contacts between the ground and the geoms ``mask`` marks (the vehicle's hull, rotor arms and rotors; the arm)."""

@@ -136,6 +136,14 @@ class ArmPhysics:
         # the bodies and geoms the tape rule rewrites, in arm_layout's order: base, pinch link, proximal, distal
         self._tape_b = np.array([self._bodies["base"], self._bodies["pinch_link"], *self._bodies["prox"], *self._bodies["dist"]])
         self._tape_g = np.array([self._geoms["base"], self._geoms["pinch_link"], *self._geoms["prox"], *self._geoms["dist"]])
+        # Each tape body's collision tree (MuJoCo's mid- and broad-phase box, in the body's inertial frame) is the
+        # one leaf of its tape geom: sync_tape_properties moves it with the geom (see there).
+        self._tape_bvh = model.body_bvhadr[self._tape_b]
+        one_leaf = (model.body_bvhnum[self._tape_b] == 1) & (model.bvh_nodeid[np.maximum(self._tape_bvh, 0)] == self._tape_g)
+        upright = np.allclose(model.geom_quat[self._tape_g], (1.0, 0.0, 0.0, 0.0)) and np.allclose(model.body_iquat[self._tape_b], (1.0, 0.0, 0.0, 0.0))
+        if not (one_leaf.all() and upright):
+            raise SpecError("<mujoco model>", "arm", "each tape body must hold one colliding geom, its tape, unrotated in the body and its inertial "
+                            "frame (the run-time resize of its collision box assumes it); was it built by aerial_tapearm.sim.arm_mjcf?")
         self._hinge_j = np.array(self._prox_hinge_j + self._dist_hinge_j)
         # the fold test's weights within a section (see _update_fold_check): row i reads hinges i and i + 1
         w = np.zeros((n, n))
@@ -428,11 +436,16 @@ class ArmPhysics:
         gpos = np.zeros((len(bodies), 3))
         gpos[:, 2] = [-p.geom_center_m for p in bodies]
         m.geom_pos[g] = gpos
-        # The tape geoms collide: the broad phase tests their bounding sphere and box, which the compiler
-        # computed for the reference lengths, so they follow the boxes' new sizes.
+        # The tape geoms collide: the compiler sized their bounding spheres and boxes, and each body's collision
+        # tree (the box the broad phase sweeps and the mid phase tests, in the body's inertial frame), for the
+        # reference lengths. They follow the boxes' new sizes and places, or a contact beyond the reference
+        # box is missed in the steps where that stale box does not reach the other geom.
         half = size[g]
         m.geom_rbound[g] = np.sqrt(np.einsum("ij,ij->i", half, half))
         m.geom_aabb[g, 3:] = half
+        bvh = m.bvh_aabb
+        bvh[self._tape_bvh, :3] = gpos - ipos
+        bvh[self._tape_bvh, 3:] = half
         hinges = lay.prox_hinges + lay.dist_hinges
         dofs = m.jnt_dofadr[self._hinge_j]
         m.jnt_stiffness[self._hinge_j] = np.where(self._folded, 0.0, [hp.stiffness_nm_rad for hp in hinges])

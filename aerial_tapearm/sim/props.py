@@ -1,4 +1,4 @@
-"""Things placed in the world: the payload the gripper grasps, and a shelf with a crevice around it.
+"""Things placed in the world: the payload the gripper grasps, a shelf with a crevice around it, a roller bar.
 
 The payload is a free body: a box base resting on the ground (or a shelf) with a knob on top, a
 square stem under a wider cap. The gripper's pads close on the stem; lifted, the cap rests on the
@@ -33,6 +33,9 @@ Array = NDArray[np.float64]
 PAYLOAD_RGBA = "0.8 0.35 0.15 1"
 KNOB_RGBA = "0.95 0.8 0.2 1"
 SHELF_RGBA = "0.55 0.45 0.35 1"
+BAR_RGBA = "0.75 0.75 0.78 1"
+BAR_LENGTH_M = 1.0  # the roller bar's length between its posts, m: clear of an X500's rotors (0.35 m off its centre line)
+BAR_POST_SIZE_M = 0.03  # the posts' square section, m
 
 
 
@@ -222,6 +225,36 @@ def shelf_mjcf(crevice: Crevice | None = None, name: str = "shelf") -> ET.Elemen
     return body
 
 
+def bar_mjcf(position_m: Sequence[float], radius_m: float, name: str = "bar") -> ET.Element:
+    """A fixed horizontal roller bar along the world's y, on two posts standing on the ground, to append to the ``<worldbody>``.
+
+    The bar turns freely, so it presses on what touches it along its normal only: its contacts are
+    frictionless (condim 1, imposed on the other geom by priority), which is what makes a tape pressed
+    against it a clean statics problem (:func:`aerial_tapearm.arm.tape.side_contact_force_n`).
+
+    Args:
+        position_m: The bar's centre, world (x, y, z), m; z above the ground.
+        radius_m: The bar's radius, m.
+        name: Body name; geoms are ``{name}`` (the roller) and ``{name}_post_{yneg,ypos}``.
+
+    Raises:
+        SpecError: The bar would not stand clear of the ground.
+    """
+    x, y, z = (float(v) for v in position_m)
+    if z - radius_m <= 0.0:
+        raise SpecError("world", "bar_position_m", f"z = {z:g} m must hold the bar (radius {radius_m:g} m) above the ground")
+    body = ET.Element("body", {"name": name, "pos": _v(x, y, z)})
+    half = BAR_LENGTH_M / 2.0
+    world = {"contype": str(CONTACT_WORLD), "conaffinity": str(CONTACT_WORLD), "group": "0"}
+    ET.SubElement(body, "geom", {"name": name, "type": "capsule", "fromto": _v(0, -half, 0, 0, half, 0), "size": _f(radius_m),
+                                 "condim": "1", "priority": "1", "rgba": BAR_RGBA, **world})
+    p = BAR_POST_SIZE_M / 2.0
+    for side, sy in (("yneg", -1.0), ("ypos", 1.0)):
+        ET.SubElement(body, "geom", {"name": f"{name}_post_{side}", "type": "box", "pos": _v(0, sy * (half + p), -z / 2.0),
+                                     "size": _v(p, p, z / 2.0), "rgba": SHELF_RGBA, **world})
+    return body
+
+
 class PayloadPhysics:
     """Named access to a payload in a compiled model.
 
@@ -282,4 +315,4 @@ class PayloadPhysics:
         return gripper.holding and not self.supported(gripper)
 
 
-__all__ = ["Crevice", "PayloadGeometry", "PayloadPhysics", "payload_grasp_point_world_m", "payload_mjcf", "shelf_mjcf"]
+__all__ = ["Crevice", "bar_mjcf", "PayloadGeometry", "PayloadPhysics", "payload_grasp_point_world_m", "payload_mjcf", "shelf_mjcf"]

@@ -33,6 +33,13 @@ def _none(*_args: Any) -> None:
     return None
 
 
+def _fixed_props(world: WorldOptions) -> list[ET.Element]:
+    """The world's fixed props that need no payload: the roller bar."""
+    from aerial_tapearm.sim.props import bar_mjcf
+
+    return [bar_mjcf(world.bar_position_m, world.bar_radius_m)] if world.bar else []
+
+
 def build_world(vehicle: VehicleSpec, world: WorldOptions) -> BuiltWorld:
     """The world of a scenario for a vehicle.
 
@@ -42,13 +49,13 @@ def build_world(vehicle: VehicleSpec, world: WorldOptions) -> BuiltWorld:
 
     Args:
         vehicle: The vehicle (its kind selects how it is built and flown).
-        world: Payload, shelf and wind options.
+        world: Payload, shelf, bar and wind options.
 
     Raises:
         SpecError: The vehicle kind has no co-simulation.
     """
     if vehicle.kind == "test_stand":
-        root, _parts = build_scene_element(vehicle)
+        root, _parts = build_scene_element(vehicle, props=_fixed_props(world))
         ET.indent(root)
         return BuiltWorld(ET.tostring(root, encoding="unicode"), _none, _none, _none)
     if vehicle.kind == "quadrotor":
@@ -62,7 +69,7 @@ def _quadrotor_world(vehicle: VehicleSpec, world: WorldOptions) -> BuiltWorld:
     from aerial_tapearm.sim.vehicle_physics import QuadrotorPhysics
 
     has_payload = world.payload_kg > 0
-    props = []
+    props = _fixed_props(world)
     position: tuple[float, ...] = world.payload_position_m
     if has_payload and world.shelf:
         crevice = Crevice(center_world_m=world.payload_position_m, floor_height_m=world.shelf_height_m)

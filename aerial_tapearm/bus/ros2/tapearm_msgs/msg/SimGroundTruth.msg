@@ -17,3 +17,7 @@ float64 tape_contact_force_n              # largest normal force of a contact be
 float64 arm_swing_deg                    # angle of the line arm base -> tip from the downward vertical, deg
 bool has_vehicle                         # a vehicle flies in this world (else vehicle is the zero pose: a test stand)
 geometry_msgs/Pose vehicle               # the vehicle's true pose: its centre of mass, m, and body to world (x y z w)
+bool has_tape_side_contact               # the world touches one proximal tape segment alone (else the three below are 0)
+float64 tape_contact_station_m           # that contact's distance from the arm base along the base's axis, m
+float64 tape_contact_deflection_m        # the tape's centre line there, off the base's axis along the arm plane's x, m
+float64 tape_contact_statics_n           # the force the tape's statics gives for that deflection (aerial_tapearm.arm.tape.side_contact_force_n), N
