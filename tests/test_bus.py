@@ -476,6 +476,9 @@ def test_hot_path_encoders_give_the_reference_bytes_and_values_back() -> None:
         tick, gt = m.ground_truth_from_msg(truth)
         assert m.encode_ground_truth_fast(m.from_time(truth.header.stamp), gt, tick) == m.encode(keys.SIM_GROUND_TRUTH, truth)
     assert m.encode_clock_fast(t) == m.encode_clock(t)
+    for gripper in Gripper:
+        state = replace(arm_state(), t_s=t, gripper=gripper)
+        assert m.encode_joint_states_fast(state) == m.encode(keys.ARM_JOINT_STATES, m.arm_state_to_msgs(state)[0])
     act = ActuatorCommand(q1_m=0.05, q2_m=-0.01, cable_left_m=0.8, cable_right_m=0.82, gripper_closed=True, q1_rate_m_s=0.02)
     b = m.encode_actuators_fast(act, t, 7)
     assert b == m.encode(keys.ARM_ACTUATORS, m.actuator_command_to_msg(act, t, 7)) and m.decode_actuators_fast(b) == (7, act)

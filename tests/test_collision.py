@@ -212,3 +212,35 @@ def test_the_tape_rule_resizes_the_segments_as_the_tape_runs_out() -> None:
     assert phys.l1_m == pytest.approx(l1b, abs=2e-3) and phys.l2_m == pytest.approx(l2b, abs=2e-3)
     assert 2 * phys.model.geom_size[g, 2] == pytest.approx(phys.layout.l2_m / phys.segments)
     assert phys.layout.l2_m == pytest.approx(phys.l2_m, abs=SYNC_LENGTH_M)
+
+
+def test_the_contact_checks_measure_their_window_and_refuse_what_is_not_a_side_contact() -> None:
+    """tape_contact_statics: |mean F / mean F_statics - 1| over the step (0.05 for a 5 % stronger contact), failed with
+    the reason when under 90 % of the step is a side contact or the mean force is below min_force_n; tape_folded_s:
+    the time the driver's fold fault was on (0.3 s of 10 ms ticks)."""
+    from aerial_tapearm.scenario.checks import CHECKS, RunRecord
+    from aerial_tapearm.scenario.spec import CheckSpec
+
+    t = np.arange(0.0, 3.0, 0.01)
+    hold = (1.0, 2.0)
+    statics = np.where((t >= 0.8) & (t <= 2.2), 1.0, np.nan)
+    force = np.where(np.isfinite(statics), 1.05, 0.0)
+    folded = (t >= 2.5) & (t < 2.8)
+    channels = {"t_s": t, "tape_contact_force_n": force, "tape_contact_statics_n": statics, "tape_folded": folded,
+                "tape_contact_station_m": np.full_like(t, 0.48), "tape_contact_deflection_m": np.full_like(t, -0.012)}
+    rec = RunRecord(channels, {"hold": hold}, (0.0, 3.0))
+
+    def check(kind: str, limit: float, **params: object) -> object:
+        return CHECKS[kind](CheckSpec(0, kind, limit, params, kind)).evaluate(rec)
+
+    ok = check("tape_contact_statics", 0.08, during="hold", min_force_n=0.5)
+    assert ok.passed and ok.measured == pytest.approx(0.05) and "12.0 mm at 0.480 m" in ok.detail
+    assert not check("tape_contact_statics", 0.04, during="hold", min_force_n=0.5).passed
+    weak = check("tape_contact_statics", 0.08, during="hold", min_force_n=2.0)
+    assert not weak.passed and "below the 2 N" in weak.detail
+    channels["tape_contact_statics_n"] = np.where(t < 1.5, statics, np.nan)  # the contact lost half-way through the hold
+    lost = check("tape_contact_statics", 0.08, during="hold", min_force_n=0.5)
+    assert not lost.passed and "at least 90 %" in lost.detail
+    folds = check("tape_folded_s", 0.0, phase="all", during=None)
+    assert not folds.passed and folds.measured == pytest.approx(0.3) and "t = 2.50 s" in folds.detail
+    assert check("tape_folded_s", 0.0, phase="all", during="hold").passed

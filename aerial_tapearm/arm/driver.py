@@ -41,6 +41,8 @@ from aerial_tapearm.arm.spec import ArmSpec
 from aerial_tapearm.arm.tape import GRAVITY_M_S2, BendStatics, bend_statics
 from aerial_tapearm.errors import UnreachableError, UserError
 
+STATICS_MEMO_SIZE = 64  # configurations whose statics the driver keeps (a streamed goal asks the same one every tick)
+
 
 class RefusalReason(enum.Enum):
     """Why the driver refused a command (the ``reason`` of :class:`CommandRefused`, ``last_refusal_code`` on ``arm/status``)."""
@@ -258,6 +260,7 @@ class ArmDriver:
         self.limits = KinematicLimits.from_spec(spec)
         lim = spec.limits
         self._theta_cmd_max = math.radians(g.hinge_limit_deg - lim.hinge_soft_margin_deg)
+        self._statics_memo: dict[tuple[float, float, float | None, float], BendStatics] = {}
         # per-axis limits in (q1, q2, theta)
         self._vmax = np.array([lim.extension_rate_max_m_s, lim.node_rate_max_m_s, math.radians(lim.bend_rate_max_deg_s)])
         self._amax = np.array([lim.extension_accel_max_m_s2, lim.node_accel_max_m_s2, 4.0 * math.radians(lim.bend_rate_max_deg_s)])
@@ -597,7 +600,16 @@ class ArmDriver:
         carrying = self._gripper_closed if self._plan_carrying is None else self._plan_carrying
         payload = self.config.payload_kg if carrying else 0.0
         tip = self.spec.mass.tip_mount_kg + self.config.tool_mass_kg + payload
-        return bend_statics(self.spec, l2_m, theta_rad, tip_mass_kg=tip, gravity_arm_m_s2=self.config.gravity_arm_m_s2, l1_m=l1_m, other_cable_tension_n=self.config.pretension_n)
+        # A streamed command repeats its goal every tick: the statics (two buckling loads, each a root search) of
+        # the same inputs are the same numbers, kept for the last few configurations asked.
+        key = (l2_m, theta_rad, l1_m, tip)
+        found = self._statics_memo.get(key)
+        if found is None:
+            if len(self._statics_memo) >= STATICS_MEMO_SIZE:
+                self._statics_memo.clear()
+            found = self._statics_memo[key] = bend_statics(self.spec, l2_m, theta_rad, tip_mass_kg=tip, gravity_arm_m_s2=self.config.gravity_arm_m_s2,
+                                                           l1_m=l1_m, other_cable_tension_n=self.config.pretension_n)
+        return found
 
     def _check_fold(self, length_m: float) -> None:
         """Refuse a tape length l1 + l2 longer than the measured one while the tape is folded."""

@@ -81,8 +81,7 @@ def _decode_rotors(payload: Any, schema: str | None) -> Tagged:
 
 
 def _encode_joint_states(s: ArmStatusSample) -> bytes:
-    js, _ = m.arm_state_to_msgs(s.state, s.tick)
-    return m.encode(keys.ARM_JOINT_STATES, js)
+    return m.encode_joint_states_fast(s.state)
 
 
 CODECS: dict[str, Codec] = {

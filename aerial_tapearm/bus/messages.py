@@ -859,6 +859,16 @@ def encode_arm_status_fast(state: ArmState, tick: int = 0, commands_received: in
         float(s.l1_rate_m_s), float(s.l2_rate_m_s), float(s.theta_rate_rad_s), str(s.last_refusal_code), str(s.last_refusal)))
 
 
+def encode_joint_states_fast(state: ArmState) -> bytes:
+    """:func:`encode` of the ``JointState`` of :func:`arm_state_to_msgs`, byte for byte, on the fast path."""
+    s = state
+    sec, ns = _stamp(s.t_s)
+    closure = 0.0 if s.gripper is Gripper.OPEN else 1.0
+    return _fast_encode(keys.ARM_JOINT_STATES, (
+        sec, ns, JOINT_STATES_FRAME, JOINT_NAMES, (float(s.l1_m), float(s.l2_m), float(s.theta_rad), closure),
+        (float(s.l1_rate_m_s), float(s.l2_rate_m_s), float(s.theta_rate_rad_s), 0.0), ()))
+
+
 def decode_arm_status_fast(payload: bytes | bytearray | memoryview, schema: str | None = None) -> tuple[int, ArmState, int, int, int]:
     """``(tick, ArmState, commands_received, commands_refused, updates)`` of an ``arm/status`` payload (the checks of :func:`decode`)."""
     key = keys.ARM_STATUS
