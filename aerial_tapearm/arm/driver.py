@@ -700,10 +700,15 @@ class ArmDriver:
         kd = cfg.theta_kd_s_per_kg_m2 * carried * (l2 + cfg.tool_length_m) ** 2
         corr = float(np.clip(cfg.theta_kp * err + kd * err_rate + self._theta_integral, -lim_corr, lim_corr))
         th_cmd = th_ref + corr
-        # pretension loop: shorten both cables until the slacker one carries the pretension
+        # pretension loop: shorten both cables until the slacker one carries the pretension. Not further while the
+        # bend loop is saturated: the loaded distal tape then bows under the pull and the angle sags, the other
+        # cable goes slack, and taking up would tighten the pulling one without end until the tape folds (a 0.2 kg
+        # object held at a 7 deg bend from a 0.85 m section: 1.9 mm more take-up, 2.2 N more pull, in 2 s).
         slack = min(meas.cable_left_tension_n, meas.cable_right_tension_n)
         if dt > 0:
-            self._take_up_m = float(np.clip(self._take_up_m + cfg.pretension_gain_m_per_n_s * (cfg.pretension_n - slack) * dt, 0.0, cfg.pretension_take_up_max_m))
+            take_up = float(np.clip(self._take_up_m + cfg.pretension_gain_m_per_n_s * (cfg.pretension_n - slack) * dt, 0.0, cfg.pretension_take_up_max_m))
+            if take_up < self._take_up_m or abs(self._theta_integral) < lim_corr - 1e-9:
+                self._take_up_m = take_up
         d = self.spec.geometry.cable_offset_m
         l1d, l2d, thd = self._rates_from_ref_vel()
         cl, cr, cl_rate, cr_rate = cables_exact_scalar(l1, l2, th_cmd, d, l1d, l2d, thd)
