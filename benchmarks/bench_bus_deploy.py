@@ -116,7 +116,6 @@ def main() -> dict[str, Any]:
         "medians": figures,
         "all_passed": passed,
         "all_equal_in_process": all(r[n]["equals_in_process"] for r in rounds for n in ("deploy_bus_lockstep", "deploy_bus_lockstep_recorded")),
-        "runs": rounds[0] if len(rounds) == 1 else None,
         "each_round": rounds,
         "targets": {"lockstep_real_time_factor": TARGET_RTF, "lockstep_ratio_to_in_process": TARGET_RATIO, "realtime_late_fraction_below": TARGET_LATE},
         "targets_met": {

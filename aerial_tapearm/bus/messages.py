@@ -561,6 +561,13 @@ def _side_contact(truth: GroundTruth) -> dict[str, float]:
             "tape_contact_statics_n": float(truth.tape_contact_statics_n)}
 
 
+def _side_contact_of(has: bool, station_m: float, deflection_m: float, statics_n: float) -> dict[str, float]:
+    """The side-contact fields of a ground truth from a message's (none without a side contact: they stay NaN)."""
+    if not has:
+        return {}
+    return {"tape_contact_station_m": float(station_m), "tape_contact_deflection_m": float(deflection_m), "tape_contact_statics_n": float(statics_n)}
+
+
 def ground_truth_from_msg(msg: Any) -> tuple[int, GroundTruth]:
     """``(tick, GroundTruth)`` from a ``tapearm_msgs/SimGroundTruth`` (NaN payload fields without a payload, NaN vehicle pose without a vehicle)."""
     def v3(v: Any) -> tuple[float, float, float]:
@@ -578,8 +585,7 @@ def ground_truth_from_msg(msg: Any) -> tuple[int, GroundTruth]:
         arm_swing_deg=float(msg.arm_swing_deg),
         vehicle_position_world_m=v3(msg.vehicle.position) if msg.has_vehicle else nan3,
         vehicle_quat_wxyz=(float(vo.w), float(vo.x), float(vo.y), float(vo.z)) if msg.has_vehicle else (math.nan,) * 4,  # type: ignore[arg-type]
-        **(dict(tape_contact_station_m=float(msg.tape_contact_station_m), tape_contact_deflection_m=float(msg.tape_contact_deflection_m),
-                tape_contact_statics_n=float(msg.tape_contact_statics_n)) if msg.has_tape_side_contact else {}),
+        **_side_contact_of(msg.has_tape_side_contact, msg.tape_contact_station_m, msg.tape_contact_deflection_m, msg.tape_contact_statics_n),
     )
 
 
@@ -924,7 +930,7 @@ def decode_ground_truth_fast(payload: bytes | bytearray | memoryview, schema: st
         arm_ground_contacts=int(f[14]), arm_base_position_world_m=(f[15], f[16], f[17]), arm_base_quat_wxyz=(f[21], f[18], f[19], f[20]),
         vehicle_body_ground_contacts=int(f[22]), tape_contact_force_n=f[23], arm_swing_deg=f[24],
         vehicle_position_world_m=(f[26], f[27], f[28]) if f[25] else nan3, vehicle_quat_wxyz=(f[32], f[29], f[30], f[31]) if f[25] else (math.nan,) * 4,
-        **(dict(tape_contact_station_m=f[34], tape_contact_deflection_m=f[35], tape_contact_statics_n=f[36]) if f[33] else {}))
+        **_side_contact_of(f[33], f[34], f[35], f[36]))
 
 
 def decode_actuators_stamped(payload: bytes | bytearray | memoryview, schema: str | None = None) -> tuple[int, float, ActuatorCommand]:

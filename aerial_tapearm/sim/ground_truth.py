@@ -159,38 +159,38 @@ class GroundTruthProbe:
             point += f * self.data.contact.pos[i]
             normal += (f if first else -f) * self.data.contact.frame[i, :3]  # the frame's normal points from geom 0 to geom 1
         out["tape_contact_force_n"] = force = max(per_geom.values())
-        if self.tape_ei_nm2 is None or len(per_geom) != 1 or g not in self._beyond or force <= 0.0:
-            return out
-        point /= force
+        if self.tape_ei_nm2 is not None and len(per_geom) == 1 and g in self._beyond and force > 0.0:
+            out.update(self._side_contact(g, point / force, normal))
+        return out
+
+    def _side_contact(self, g: int, point_world_m: np.ndarray, normal_world: np.ndarray) -> dict[str, float]:
+        """Station, deflection and the statics' force of a side contact on the proximal segment geom ``g`` alone, at the
+        force-weighted contact point, with ``normal_world`` pointing from the tape to the world (any length)."""
         m, d = self.model, self.data
         base = d.xpos[self._base_body]
         r = d.xmat[self._base_body].reshape(3, 3)
         along, across = -r[:, 2], r[:, 0]  # the arm runs along the base's -z and bends in its x-z plane
-        station = float((point - base) @ along)
-        side = 1.0 if float(normal @ across) > 0.0 else -1.0  # the world lies on this side of the tape
+        station = float((point_world_m - base) @ along)
+        side = 1.0 if float(normal_world @ across) > 0.0 else -1.0  # the world lies on this side of the tape
         face = float(m.geom_size[g, 0])  # the segment's half depth, across its face
-        deflection = float((point - base) @ across) - side * face
+        deflection = float((point_world_m - base) @ across) - side * face
         # what hangs beyond the contact: the bodies beyond the segment, and the segment's part past the station
         body, beyond = self._beyond[g]
         masses = m.body_mass[beyond]
-        mass = float(masses.sum())
-        moment = masses @ d.xipos[beyond]
         axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
         ends = d.geom_xpos[g] + np.outer((1.0, -1.0), axis * m.geom_size[g, 2])
         far = ends[int(np.argmax((ends - base) @ along))]
-        near_station = base + station * along + deflection * across
         length = 2.0 * float(m.geom_size[g, 2])
         part = float(np.clip(float((far - base) @ along) - station, 0.0, length)) / length * float(m.body_mass[body])
-        mass += part
-        moment = moment + part * (near_station + far) / 2.0
+        mass = float(masses.sum()) + part
         if mass <= 0.0:
-            return out
+            return {}
+        moment = masses @ d.xipos[beyond] + part * (base + station * along + deflection * across + far) / 2.0
         com = moment / mass - base
         gravity = m.opt.gravity
         statics = side_contact_force_n(self.tape_ei_nm2, station, deflection, (mass * float(gravity @ along), mass * float(gravity @ across)),
                                        (float(com @ along), float(com @ across)))
-        out.update(tape_contact_station_m=station, tape_contact_deflection_m=deflection, tape_contact_statics_n=abs(statics))
-        return out
+        return {"tape_contact_station_m": station, "tape_contact_deflection_m": deflection, "tape_contact_statics_n": abs(statics)}
 
     def _ground_contacts(self, mask: np.ndarray) -> int:
         """Number of contacts between the ground and the geoms ``mask`` marks (the vehicle's hull, rotor arms and rotors; the arm)."""
