@@ -72,8 +72,9 @@ SCENARIO_TIMEOUT_S = 600  # wall clock for one scenario run: ArduCopter's 41 s G
 # A scenario run per (autopilot, scenario), each on its own SITL instance so a run left over from a failed test
 # never holds the ports of the next.
 SCENARIO_RUNS = [(ap, scen, i) for i, (ap, scen) in enumerate((ap, scen) for ap in ("px4", "ardupilot") for scen in ("stow", "deploy"))]
-# the grasp with PX4 on its RTK-fixed GPS (grasp.toml's [autopilot] gps): the reach aimed from where the vehicle truly holds
-SCENARIO_RUNS.append(("px4", "grasp", 4))
+# The grasp with each: PX4 on its RTK-fixed GPS (grasp.toml's [autopilot] gps), ArduCopter on its own simulated
+# GPS; the reach aimed from where the vehicle truly holds, the vehicle flown across the arm plane onto the object.
+SCENARIO_RUNS += [("px4", "grasp", 4), ("ardupilot", "grasp", 5)]
 
 
 def _run_cli(binary: Path, name: str, argv: list[str], out: Path) -> tuple[int, dict, str]:

@@ -213,3 +213,31 @@ def test_gusts_push_the_vehicle_and_are_seeded(tmp_path: Path) -> None:
     again = run_scenario(_write(tmp_path, HOVER.replace("GUST", "1.5"), "gusty.toml"), None, plots=False).summary
     assert gusty["metrics"]["max_position_error_m"] > 3.0 * calm["metrics"]["max_position_error_m"]
     assert again["metrics"] == gusty["metrics"]
+
+
+@pytest.mark.slow
+def test_reach_flies_the_vehicle_across_the_arm_plane_to_an_object_off_it(tmp_path: Path) -> None:
+    """The planar arm cannot reach out of its plane: an object 15 mm beside it (what ArduCopter's estimate is
+    off the truth across the plane) is reached by the vehicle flying across. The gripper opens 10 mm wider
+    than the knob's cap each side, so without that a pad lands on the cap, the tracked reach pushes on, and
+    the distal tape folds."""
+    from aerial_tapearm.log.mcap_log import read_messages
+    from aerial_tapearm.scenario.steps import ALIGN_DEADBAND_M
+
+    off_m = 0.015
+    text = Path(load_scenario("grasp").path).read_text(encoding="utf-8")
+    moved = text.replace("payload_position_m = [0.12, 0.0]", f"payload_position_m = [0.12, {off_m}]")
+    assert moved != text
+    aligned = run_scenario(_write(tmp_path, moved, "aside.toml"), tmp_path / "aligned", plots=False).summary
+    assert aligned["passed"], aligned["failure"]
+    # where the vehicle was told to hold while it closed the gripper: moved across by the offset, within the deadband
+    grasp = next(s for s in aligned["steps"] if s["label"] == "grasp")
+    states = read_messages(tmp_path / "aligned" / "log.mcap")["/vehicle/state"]
+    t_ns = [m["timestamp"]["sec"] * 10**9 + m["timestamp"]["nsec"] for m in states]
+    at_grasp = [m["setpoint_world_m"][1] for m, t in zip(states, t_ns, strict=True) if grasp["t_start_s"] * 1e9 <= t <= grasp["t_end_s"] * 1e9]
+    assert at_grasp and all(abs(y - off_m) <= ALIGN_DEADBAND_M + 1e-9 for y in at_grasp), at_grasp[:3]
+
+    fixed = moved.replace("plan_for_payload = true", "plan_for_payload = true\nalign_vehicle = false")
+    assert fixed.count("align_vehicle = false") == 2
+    unaligned = run_scenario(_write(tmp_path, fixed, "fixed.toml"), None, plots=False).summary
+    assert not unaligned["passed"] and "reach" in unaligned["failure"], unaligned["failure"]

@@ -34,7 +34,6 @@ from aerial_tapearm.control.flight import MountWrench
 from aerial_tapearm.control.vehicle_control import VehicleSample
 from aerial_tapearm.errors import SpecError
 from aerial_tapearm.frames import (
-    base_to_arm_plane,
     roll_pitch_tilt_deg,
     world_to_body_m,
 )
@@ -148,6 +147,9 @@ class _Context:
 
     def target_arm_plane_m(self, target: str) -> tuple[float, float]:
         return self._m.target_arm_plane_m(target)
+
+    def target_across_plane_m(self, target: str) -> float:
+        return self._m.target_across_plane_m(target)
 
     def payload_in_gripper(self) -> bool:
         assert self._m.view is not None
@@ -341,6 +343,17 @@ class Mission:
         mount wrench and excite the vehicle; with an autopilot that flies on its own estimate, that pose is
         moved by the estimate's position error. On a stand, from the arm base's pose.
         """
+        x, _, z = self._target_in_base_m(target)
+        return float(x), float(-z)
+
+    def target_across_plane_m(self, target: str) -> float:
+        """How far a named target lies off the arm plane, along the arm base's y axis (the plane's normal), m:
+        what the planar arm cannot reach and the vehicle must fly out. Taken as :meth:`target_arm_plane_m` takes it."""
+        return float(self._target_in_base_m(target)[1])
+
+    def _target_in_base_m(self, target: str) -> np.ndarray:
+        """A named target in the arm base frame (in its nominal pose on a flying vehicle: level, at the
+        setpoint, its axes the world's), m."""
         assert self.view is not None
         truth = self.view.truth
         if not truth.has_payload:
@@ -349,8 +362,7 @@ class Mission:
         if target == "payload_above":
             p = p + np.array([0.0, 0.0, PAYLOAD_ABOVE_M])
         if not self.has_vehicle:
-            x, y = base_to_arm_plane(world_to_body_m(p, truth.arm_base_position_world_m, truth.arm_base_quat_wxyz))
-            return float(x), float(y)
+            return np.asarray(world_to_body_m(p, truth.arm_base_position_world_m, truth.arm_base_quat_wxyz), dtype=float)
         base = self.setpoint_world_m + self.mount_position_body_m
         vehicle = self.view.vehicle
         if truth.has_vehicle and vehicle is not None:
@@ -359,8 +371,7 @@ class Mission:
             # the vehicle would see it. Position only (the attitude stays nominal, as above); the built-in autopilot's
             # odometry is its sensors, the truth: no change there.
             base = base + (np.array(truth.vehicle_position_world_m) - np.array(vehicle.position_world_m))
-        x, y = base_to_arm_plane(p - base)
-        return float(x), float(y)
+        return p - base
 
     # ------------------------------------------------------------------ the tick
     def _output(self, commands: list[DriverCommand]) -> MissionOutput:

@@ -25,6 +25,10 @@ ARRIVE_SPEED_M_S = 0.10
 SETTLE_S = 0.5
 # The setpoint's acceleration along a take-off or a go_to, unless the step says otherwise, m/s^2.
 ACCEL_M_S2 = 1.0
+# A reach for a named object on a flying vehicle moves the vehicle's setpoint across the arm plane at this speed
+# (m/s) until the object lies within ALIGN_DEADBAND_M of the plane: the planar arm cannot reach out of it.
+ALIGN_SPEED_M_S = 0.01
+ALIGN_DEADBAND_M = 0.002
 
 
 class Context(Protocol):
@@ -51,6 +55,8 @@ class Context(Protocol):
     def set_motors_enabled(self, enabled: bool) -> None: ...
 
     def target_arm_plane_m(self, target: str) -> tuple[float, float]: ...
+
+    def target_across_plane_m(self, target: str) -> float: ...
 
     def payload_in_gripper(self) -> bool: ...
 
@@ -348,6 +354,14 @@ class Reach(Step):
     (so vehicle drift does not move the tip off the target) and, with ``l1_m``, the node travels to that
     l1 along the target's family, keeping the tip on the target (the paper's one target in several
     configurations).
+
+    The arm moves in its plane only. For a named object on a flying vehicle (``align_vehicle``, on by
+    default) the step also flies the vehicle across the plane, its setpoint moving at
+    :data:`ALIGN_SPEED_M_S`, until the object lies within :data:`ALIGN_DEADBAND_M` of the plane: an
+    autopilot holding its own estimate stands off the truth by centimetres (ArduCopter's by 1.6 cm across
+    the plane, where a gripper open 10 mm wider than the knob each side lands a pad on it). The step is
+    done when the tool point is within ``tolerance_m`` of the target in the plane and the object within
+    ``tolerance_m`` of the plane.
     """
 
     action = "reach"
@@ -361,6 +375,7 @@ class Reach(Step):
         "track": Param("bool", default=False, doc="re-solve every tick (follow the target, keep the tip on it)"),
         "tolerance_m": Param("float", 0.0001, 1.0, default=0.01, doc="done when the measured tool point is this close, m"),
         "plan_for_payload": Param("bool", default=False, doc="choose a configuration that can hold the payload once grasped"),
+        "align_vehicle": Param("bool", default=True, doc="fly the vehicle across the arm plane until a named object lies in it"),
     }
 
     @classmethod
@@ -400,7 +415,21 @@ class Reach(Step):
             return _refused(exc)
         return RUNNING
 
+    def _align_vehicle(self, ctx: Context) -> float:
+        """Move the setpoint across the arm plane towards a named object (one tick's worth); return how far
+        the object lies off the plane now, m (0 when the step does not align)."""
+        if self.p["target"] is None or not self.p["align_vehicle"] or not ctx.has_vehicle:
+            return 0.0
+        off = ctx.target_across_plane_m(self.p["target"])
+        if abs(off) > ALIGN_DEADBAND_M:
+            sp = ctx.setpoint_world_m()
+            step = ALIGN_SPEED_M_S * ctx.control_dt_s
+            sp[1] += float(np.clip(off, -step, step))  # the nominal pose's y axis is the world's
+            ctx.set_setpoint_world_m(sp)
+        return off
+
     def update(self, ctx: Context) -> Outcome:
+        across_m = self._align_vehicle(ctx)
         try:
             if self.p["track"]:
                 if self._l1_goal is not None:
@@ -421,7 +450,7 @@ class Reach(Step):
             tool = ctx.driver.config.tool_length_m
             tx = s.tip_x_m + tool * math.sin(s.theta_rad)
             ty = s.tip_y_m + tool * math.cos(s.theta_rad)
-            if math.hypot(tx - x, ty - y) <= self.p["tolerance_m"]:
+            if math.hypot(tx - x, ty - y) <= self.p["tolerance_m"] and abs(across_m) <= self.p["tolerance_m"]:
                 if self._arrived_t is None:
                     self._arrived_t = ctx.t_s
                 if ctx.t_s - self._arrived_t >= 0.3:
