@@ -17,7 +17,6 @@ Run: ``python benchmarks/bench_air.py [--seconds S] [--rounds N] [--out FILE]``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import time
@@ -25,6 +24,7 @@ from dataclasses import replace
 from typing import Any
 
 import mujoco
+from _machine import emit
 
 from aerial_tapearm.arm.driver import ArmDriver
 from aerial_tapearm.autopilot.builtin import BuiltinAutopilot
@@ -111,8 +111,4 @@ if __name__ == "__main__":
     parser.add_argument("--rounds", type=int, default=6, help="alternating rounds")
     parser.add_argument("--out", default=None, help="also write the JSON here (e.g. benchmarks/results/air.json)")
     ns = parser.parse_args()
-    text = json.dumps(main(ns.seconds, ns.rounds), indent=2)
-    print(text)
-    if ns.out:
-        with open(ns.out, "w", encoding="utf-8") as f:
-            f.write(text + "\n")
+    emit(main(ns.seconds, ns.rounds), ns.out, indent=2)

@@ -16,7 +16,6 @@ Run: ``python benchmarks/bench_autopilot.py [--deploy-l1 M] [--hover-s S] [--out
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -27,7 +26,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _machine import cpu_model
+from _machine import cpu_model, emit
 
 from aerial_tapearm.arm.driver import ArmDriver
 from aerial_tapearm.autopilot.base import find_autopilot_binary
@@ -119,11 +118,7 @@ def main(argv: list[str] | None = None) -> None:
         "target_real_time_factor": 5.0,
         "results": rows,
     }
-    text = json.dumps(doc, indent=1)
-    print(text)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text + "\n")
+    emit(doc, args.out)
 
 
 if __name__ == "__main__":

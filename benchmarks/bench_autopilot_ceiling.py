@@ -25,7 +25,6 @@ Run: ``python benchmarks/bench_autopilot_ceiling.py [--sim-s S] [--instance N] [
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -36,26 +35,17 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _machine import cpu_model
+from _machine import cpu_model, emit, sitl_binary
 
-from aerial_tapearm.autopilot.base import VehicleTruth, find_autopilot_binary, make_autopilot
+from aerial_tapearm.autopilot.base import VehicleTruth, make_autopilot
 from aerial_tapearm.autopilot.mavlink_bridge import MavlinkBridge
-from aerial_tapearm.errors import UserError
 from aerial_tapearm.scenario.runner import run_scenario
 from aerial_tapearm.vehicle.spec import load_vehicle_spec
 
-SHARED = {"px4": Path(__file__).resolve().parents[2] / "shared" / "sitl" / "px4" / "bin" / "px4",
-          "ardupilot": Path(__file__).resolve().parents[2] / "shared" / "sitl" / "ardupilot" / "arducopter"}
 TARGET_REAL_TIME_FACTOR = 5.0
 CONTROL_TICK_S = 0.01  # the bridge is read once per control tick, as SitlPilot does
 START_UP_SIM_S = 10.0  # simulated time run before the timed window: the autopilot's start-up, its estimator aligning
 
-
-def _binary(name: str) -> str | None:
-    try:
-        return str(find_autopilot_binary(name))
-    except UserError:
-        return str(SHARED[name]) if SHARED[name].is_file() else None
 
 
 def _process_cpu_s(pid: int) -> float:
@@ -119,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         s = run_scenario("deploy", None, plots=False).summary
         doc["builtin_deploy_real_time_factor"] = float(s["real_time_factor"])
         for name in ("px4", "ardupilot"):
-            binary = _binary(name)
+            binary = sitl_binary(name)
             if binary is None:
                 doc["skipped"][name] = "no SITL binary found"
                 continue
@@ -128,10 +118,7 @@ def main(argv: list[str] | None = None) -> int:
             r["lockstep_estimate_real_time_factor"] = 1.0 / (1.0 / r["null_physics_real_time_factor"] + 1.0 / doc["builtin_deploy_real_time_factor"])
             doc["results"].append(r)
     doc["machine"]["load_average_after"] = list(os.getloadavg())
-    text = json.dumps(doc, indent=1)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n", encoding="utf-8")
+    emit(doc, args.out)
     return 0
 
 

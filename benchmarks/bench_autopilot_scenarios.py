@@ -16,7 +16,6 @@ object. The target of the autopilot issue is 5x real time with each autopilot.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -26,22 +25,12 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _machine import cpu_model
+from _machine import cpu_model, emit, sitl_binary
 
-from aerial_tapearm.autopilot.base import find_autopilot_binary
-from aerial_tapearm.errors import UserError
 from aerial_tapearm.scenario.runner import run_scenario
 
-SHARED = {"px4": Path(__file__).resolve().parents[2] / "shared" / "sitl" / "px4" / "bin" / "px4",
-          "ardupilot": Path(__file__).resolve().parents[2] / "shared" / "sitl" / "ardupilot" / "arducopter"}
 TARGET_REAL_TIME_FACTOR = 5.0
 
-
-def _binary(name: str) -> str | None:
-    try:
-        return str(find_autopilot_binary(name))
-    except UserError:
-        return str(SHARED[name]) if SHARED[name].is_file() else None
 
 
 def run_one(scenario: str, autopilot: str, binary: str | None, out: Path) -> dict[str, Any]:
@@ -68,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
                            "results": [], "skipped": {}}
     with tempfile.TemporaryDirectory(prefix="bench-autopilot-") as tmp:
         for name in ("builtin", "px4", "ardupilot"):
-            binary = None if name == "builtin" else _binary(name)
+            binary = None if name == "builtin" else sitl_binary(name)
             if name != "builtin" and binary is None:
                 doc["skipped"][name] = "no SITL binary found"
                 continue
@@ -79,10 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in doc["results"]:
         if base and base["scenario_real_time_factor"] and r["scenario_real_time_factor"]:
             r["scenario_relative_to_builtin"] = r["scenario_real_time_factor"] / base["scenario_real_time_factor"]
-    text = json.dumps(doc, indent=1)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n", encoding="utf-8")
+    emit(doc, args.out)
     return 0
 
 

@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from _machine import cpu_model
+from _machine import cpu_model, emit
 
 from aerial_tapearm.scenario.bus_run import run_over_bus
 from aerial_tapearm.scenario.runner import prepare_spec, run_scenario
@@ -124,11 +124,7 @@ def main() -> dict[str, Any]:
             "realtime_deploy_and_grasp": passed and max(figures["realtime_deploy_late_fraction"], figures["realtime_grasp_late_fraction"]) < TARGET_LATE,
         },
     }
-    text = json.dumps(out, indent=2)
-    print(text)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text + "\n", encoding="utf-8")
+    emit(out, args.out, indent=2)
     return out
 
 

@@ -14,13 +14,13 @@ Run: ``python benchmarks/bench_cosim.py [--quick] [--out FILE]`` (``--quick`` sk
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import time
 from typing import Any
 
 import mujoco
+from _machine import emit
 
 from aerial_tapearm.arm.driver import ArmDriver
 from aerial_tapearm.autopilot.builtin import BuiltinAutopilot
@@ -103,8 +103,4 @@ if __name__ == "__main__":
     parser.add_argument("--quick", action="store_true", help="skip the sweep over every scenario")
     parser.add_argument("--out", default=None, help="also write the JSON here (e.g. benchmarks/results/cosim.json)")
     ns = parser.parse_args()
-    text = json.dumps(main(ns.quick), indent=2)
-    print(text)
-    if ns.out:
-        with open(ns.out, "w", encoding="utf-8") as f:
-            f.write(text + "\n")
+    emit(main(ns.quick), ns.out, indent=2)

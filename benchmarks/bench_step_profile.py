@@ -27,7 +27,6 @@ Run: ``python benchmarks/bench_step_profile.py [SCENARIO ...] [--out FILE]`` (de
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import time
@@ -36,6 +35,7 @@ from collections.abc import Callable
 from typing import Any
 
 import mujoco
+from _machine import emit
 
 from aerial_tapearm.arm.driver import ArmDriver
 from aerial_tapearm.control.vehicle_control import VehicleControl
@@ -175,8 +175,4 @@ if __name__ == "__main__":
     parser.add_argument("scenarios", nargs="*", default=["deploy", "grasp"])
     parser.add_argument("--out", default=None, help="also write the JSON here (e.g. benchmarks/results/step_profile.json)")
     ns = parser.parse_args()
-    text = json.dumps(main(ns.scenarios), indent=2)
-    print(text)
-    if ns.out:
-        with open(ns.out, "w", encoding="utf-8") as f:
-            f.write(text + "\n")
+    emit(main(ns.scenarios), ns.out, indent=2)

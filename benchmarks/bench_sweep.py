@@ -17,7 +17,6 @@ Run: ``python benchmarks/bench_sweep.py [--scenario paper_stationary_bend] [--ru
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -26,7 +25,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from _machine import cpu_model  # benchmarks/_machine.py (the scripts run from this folder)
+from _machine import cpu_model, emit  # benchmarks/_machine.py (the scripts run from this folder)
 
 from aerial_tapearm.scenario.sweep import build_plan, comparable, run_sweep
 
@@ -83,11 +82,7 @@ def main() -> None:
         "python": platform.python_version(),
         "ray": ray.__version__,
     }
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text + "\n", encoding="utf-8")
+    emit(result, args.out, indent=2)
 
 
 if __name__ == "__main__":
