@@ -75,7 +75,7 @@ SCENARIO_RUNS = [(ap, scen, i) for i, (ap, scen) in enumerate((ap, scen) for ap 
 # The grasp with each: PX4 on its RTK-fixed GPS (grasp.toml's [autopilot] gps), ArduCopter on its own simulated
 # GPS; the reach aimed from where the vehicle truly holds, the vehicle flown across the arm plane onto the object.
 SCENARIO_RUNS += [("px4", "grasp", 4), ("ardupilot", "grasp", 5)]
-# retract through ArduCopter (3 of 3 seeds here); through PX4 it failed its grasp in 1 run of 4 (docs/autopilots.md, section 7)
+# retract through ArduCopter (4 runs of 4 here); through PX4 its landing moved the stowed arm past 1 cm in 2 runs of 3 (docs/autopilots.md, section 7)
 SCENARIO_RUNS.append(("ardupilot", "retract", 6))
 
 

@@ -348,19 +348,33 @@ class Mission:
 
     def target_across_plane_m(self, target: str) -> float:
         """How far a named target lies off the arm plane, along the arm base's y axis (the plane's normal), m:
-        what the planar arm cannot reach and the vehicle must fly out. Taken as :meth:`target_arm_plane_m` takes it."""
-        return float(self._target_in_base_m(target)[1])
+        what the planar arm cannot reach and the vehicle must fly out.
+
+        Taken from where the vehicle truly is (level, its axes the world's), as a camera on it would see the
+        object: the autopilot's estimate error and its hold error both in it. On a stand, from the arm base's pose.
+        """
+        assert self.view is not None
+        truth = self.view.truth
+        if not (self.has_vehicle and truth.has_vehicle):
+            return float(self._target_in_base_m(target)[1])
+        p = self._target_world_m(target)
+        return float(p[1] - truth.vehicle_position_world_m[1] - self.mount_position_body_m[1])
+
+    def _target_world_m(self, target: str) -> np.ndarray:
+        """A named target's point in the world, m."""
+        assert self.view is not None
+        truth = self.view.truth
+        if not truth.has_payload:
+            raise SpecError("<scenario>", "target", f"{target!r} needs a payload (world.payload_kg > 0)")
+        p = np.array(truth.payload_grasp_point_world_m)
+        return p + np.array([0.0, 0.0, PAYLOAD_ABOVE_M]) if target == "payload_above" else p
 
     def _target_in_base_m(self, target: str) -> np.ndarray:
         """A named target in the arm base frame (in its nominal pose on a flying vehicle: level, at the
         setpoint, its axes the world's), m."""
         assert self.view is not None
         truth = self.view.truth
-        if not truth.has_payload:
-            raise SpecError("<scenario>", "target", f"{target!r} needs a payload (world.payload_kg > 0)")
-        p = np.array(truth.payload_grasp_point_world_m)
-        if target == "payload_above":
-            p = p + np.array([0.0, 0.0, PAYLOAD_ABOVE_M])
+        p = self._target_world_m(target)
         if not self.has_vehicle:
             return np.asarray(world_to_body_m(p, truth.arm_base_position_world_m, truth.arm_base_quat_wxyz), dtype=float)
         base = self.setpoint_world_m + self.mount_position_body_m

@@ -25,8 +25,11 @@ ARRIVE_SPEED_M_S = 0.10
 SETTLE_S = 0.5
 # The setpoint's acceleration along a take-off or a go_to, unless the step says otherwise, m/s^2.
 ACCEL_M_S2 = 1.0
-# A reach for a named object on a flying vehicle moves the vehicle's setpoint across the arm plane at this speed
-# (m/s) until the object lies within ALIGN_DEADBAND_M of the plane: the planar arm cannot reach out of it.
+# A reach for a named object on a flying vehicle moves the vehicle's setpoint across the arm plane, at
+# ALIGN_GAIN_1_S times the object's offset from the plane (its true offset) and at most ALIGN_SPEED_M_S, until
+# the object lies within ALIGN_DEADBAND_M of the plane: the planar arm cannot reach out of it. The gain keeps this
+# outer loop several times slower than an autopilot's position hold (a time constant of 2 s against about 0.5 s).
+ALIGN_GAIN_1_S = 0.5
 ALIGN_SPEED_M_S = 0.01
 ALIGN_DEADBAND_M = 0.002
 
@@ -356,12 +359,13 @@ class Reach(Step):
     configurations).
 
     The arm moves in its plane only. For a named object on a flying vehicle (``align_vehicle``, on by
-    default) the step also flies the vehicle across the plane, its setpoint moving at
-    :data:`ALIGN_SPEED_M_S`, until the object lies within :data:`ALIGN_DEADBAND_M` of the plane: an
-    autopilot holding its own estimate stands off the truth by centimetres (ArduCopter's by 1.6 cm across
-    the plane, where a gripper open 10 mm wider than the knob each side lands a pad on it). The step is
-    done when the tool point is within ``tolerance_m`` of the target in the plane and the object within
-    ``tolerance_m`` of the plane.
+    default) the step also flies the vehicle across the plane until the object lies within
+    :data:`ALIGN_DEADBAND_M` of it, the offset taken from where the vehicle truly is (as a camera on it
+    would see the object) and the setpoint moved at :data:`ALIGN_GAIN_1_S` times it, at most
+    :data:`ALIGN_SPEED_M_S`: an autopilot holding its own estimate stands off the truth by centimetres
+    (ArduCopter's by 1.6 cm across the plane, PX4's hold by up to 3 cm, where a gripper open 10 mm wider than
+    the knob each side lands a pad on it). The step is done when the tool point is within ``tolerance_m``
+    of the target in the plane and the object within ``tolerance_m`` of the plane.
     """
 
     action = "reach"
@@ -424,7 +428,7 @@ class Reach(Step):
         if abs(off) > ALIGN_DEADBAND_M:
             sp = ctx.setpoint_world_m()
             step = ALIGN_SPEED_M_S * ctx.control_dt_s
-            sp[1] += float(np.clip(off, -step, step))  # the nominal pose's y axis is the world's
+            sp[1] += float(np.clip(ALIGN_GAIN_1_S * off * ctx.control_dt_s, -step, step))  # the nominal pose's y axis is the world's
             ctx.set_setpoint_world_m(sp)
         return off
 
