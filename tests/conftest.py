@@ -41,6 +41,14 @@ def _children_of(pid: int) -> list[int]:
     return found
 
 
+def _command_of(pid: int) -> str:
+    """A process's command line (its first 120 characters), or '?' once it is gone."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()[:120]
+    except OSError:
+        return "?"
+
+
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     """Close the zenoh sessions and end the child processes (nodes, SITL autopilots, sweeps) a test left, and say so.
 
@@ -54,6 +62,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     if sessions:
         print(f"\nconftest: closed {sessions} zenoh session(s) a test left open", file=sys.stderr)
     leaked = _children_of(os.getpid())
+    what = {pid: _command_of(pid) for pid in leaked}
     for pid in leaked:
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGTERM)
@@ -64,4 +73,5 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
     if leaked:
-        print(f"\nconftest: ended {len(leaked)} child process(es) a test left running: {leaked}", file=sys.stderr)
+        print(f"\nconftest: ended {len(leaked)} child process(es) a test left running: "
+              + "; ".join(f"{pid} ({what[pid]})" for pid in leaked), file=sys.stderr)
