@@ -26,16 +26,12 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _machine import cpu_model, emit
+from _machine import cpu_model, emit, sitl_binary
 
 from aerial_tapearm.arm.driver import ArmDriver
-from aerial_tapearm.autopilot.base import find_autopilot_binary
 from aerial_tapearm.autopilot.builtin import BuiltinAutopilot
 from aerial_tapearm.autopilot.flight_check import CONTROL_TICK_S, run_check_flight
-from aerial_tapearm.errors import UserError
 from aerial_tapearm.sim.cosim import CoSimulation
-
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "sitl"
 
 
 def builtin_hover(hover_s: float, deploy_l1_m: float | None, seed: int) -> dict[str, Any]:
@@ -78,13 +74,9 @@ def builtin_hover(hover_s: float, deploy_l1_m: float | None, seed: int) -> dict[
 
 def sitl_hover(name: str, hover_deploy_l1_m: float | None, seed: int) -> dict[str, Any]:
     """One check flight with a real autopilot; None fields when its binary is not there."""
-    try:
-        binary = str(find_autopilot_binary(name))
-    except UserError as e:
-        shared = SHARED / ("px4/bin/px4" if name == "px4" else "ardupilot/arducopter")
-        if not shared.is_file():
-            return {"autopilot": name, "skipped": str(e)}
-        binary = str(shared)
+    binary = sitl_binary(name)
+    if binary is None:
+        return {"autopilot": name, "skipped": "no SITL binary found"}
     with tempfile.TemporaryDirectory(prefix=f"bench-{name}-") as out:
         r = run_check_flight(name, out_dir=out, binary=binary, seed=seed, deploy_l1_m=hover_deploy_l1_m)
     return {

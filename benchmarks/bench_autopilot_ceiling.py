@@ -47,7 +47,6 @@ CONTROL_TICK_S = 0.01  # the bridge is read once per control tick, as SitlPilot 
 START_UP_SIM_S = 10.0  # simulated time run before the timed window: the autopilot's start-up, its estimator aligning
 
 
-
 def _process_cpu_s(pid: int) -> float:
     """User + system CPU time of a process and all its threads so far, s (``/proc/<pid>/stat`` fields 14, 15)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()

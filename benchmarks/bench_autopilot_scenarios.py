@@ -32,7 +32,6 @@ from aerial_tapearm.scenario.runner import run_scenario
 TARGET_REAL_TIME_FACTOR = 5.0
 
 
-
 def run_one(scenario: str, autopilot: str, binary: str | None, out: Path) -> dict[str, Any]:
     """One run; the figures of its summary."""
     result = run_scenario(scenario, out, autopilot=autopilot, autopilot_bin=binary, plots=False)

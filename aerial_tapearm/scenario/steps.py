@@ -428,7 +428,7 @@ class Reach(Step):
         if abs(off) > ALIGN_DEADBAND_M:
             sp = ctx.setpoint_world_m()
             step = ALIGN_SPEED_M_S * ctx.control_dt_s
-            sp[1] += float(np.clip(ALIGN_GAIN_1_S * off * ctx.control_dt_s, -step, step))  # the nominal pose's y axis is the world's
+            sp[1] += float(np.clip(ALIGN_GAIN_1_S * off * ctx.control_dt_s, -step, step))  # across the plane is the world's y (the vehicle level, facing x)
             ctx.set_setpoint_world_m(sp)
         return off
 
