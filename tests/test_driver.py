@@ -132,14 +132,14 @@ def bus_backend(tmp_path: Path, arm_spec: ArmSpec) -> Iterator[ArmBackend]:
         assert sim.proc.poll() is None, f"sim node exited ({sim.proc.returncode}) during the test:\n{sim.output()}"
         sim.stop()
         # Lockstep, one tick per update: no tick skipped or repeated, every actuator command applied at its
-        # own tick, and the sim stepped as many ticks as the driver answered (the last ack may have been in
-        # flight when SIGTERM came: one fewer).
+        # own tick, and the sim stepped one tick more than the driver answered (it steps tick N with the
+        # answers to N - 1; the last answer may have been in flight when SIGTERM came: one fewer).
         lines = [json.loads(x) for x in sim.output().splitlines() if x.startswith('{"sim_summary"')]
         assert lines, sim.output()
         summary = lines[-1]["sim_summary"]
         answered = backend.tick.tick
         assert (backend.ticks_skipped, backend.ticks_stale, summary["stale_actuators"]) == (0, 0, 0), (summary, sim.output())
-        assert summary["ticks"] in (answered - 1, answered), (summary, answered)
+        assert summary["ticks"] in (answered, answered + 1), (summary, answered)
     finally:
         sim.stop()
         if token is not None:

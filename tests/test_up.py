@@ -113,6 +113,8 @@ def test_a_republished_tick_does_not_wait_for_the_status_a_killed_arm_never_sent
     side = MissionSide(mission_for(spec, facts_of(spec), None))
     t601, t602 = (TickInfo.at(k, k * 0.01, 0.01, ("arm", "mission")) for k in (601, 602))
     side.prev_tick = 601  # it answered 601; the arm's status of 601 never came
+    side.answered = 601
+    side.ticks.done(601)
     side.status[600] = object()  # the last status there is
     side.wrench[t602.stamp_ns] = object()
     side.truth[602] = object()

@@ -102,6 +102,9 @@ class DriverConfig:
     Attributes:
         command_timeout_s: Hold when no command arrives for this long while moving, s (None: never).
         theta_kp: Proportional gain of the bend-angle loop, rad of cable-geometry correction per rad of error.
+            Low enough that the loop holds with its commands taking effect a control period after the
+            measurement they answer, as over the seam (docs/bus.md): at 0.5 the stowed arm's bend
+            oscillated at 14 Hz there, the cables pulling 20 N in turn; the integral does the tracking.
         theta_ki_per_s: Integral gain of the bend-angle loop, 1/s.
         theta_kd_s_per_kg_m2: Derivative gain of the bend-angle loop per unit of the inertia carried
             about the pinch (tip mount, tool and payload at l2 + tool length), s/(kg m^2): the gain, in rad
@@ -128,7 +131,7 @@ class DriverConfig:
     """
 
     command_timeout_s: float | None = 0.2
-    theta_kp: float = 0.5
+    theta_kp: float = 0.1
     theta_ki_per_s: float = 1.0
     theta_kd_s_per_kg_m2: float = 4.0
     theta_rate_filter_hz: float = 5.0

@@ -37,3 +37,52 @@ class Mailbox:
                 self.cond.notify_all()
 
         return handler
+
+
+class TickQueue:
+    """The ticks a companion participant (the arm driver, the mission) has still to answer.
+
+    The vehicle side steps tick N once the answers to tick N - 1 are in (docs/bus.md, "the handshake"), so
+    it may publish tick N + 1 before a companion has answered N. In lockstep a companion answers every tick,
+    in order: :meth:`next` is the oldest one not answered. In real time (the tick says so) it answers the
+    newest and skips the rest, as a computer that fell behind does. Call it with the mailbox's condition held.
+
+    Args:
+        keep: How many unanswered ticks it keeps (the newest).
+    """
+
+    def __init__(self, keep: int = 8) -> None:
+        self._ticks: dict[int, Any] = {}
+        self._keep = int(keep)
+        self.answered = 0  # the tick answered last
+        self.newest: Any = None  # the tick received last
+
+    def put(self, t: Any) -> bool:
+        """Keep tick ``t`` (anything with ``tick`` and ``realtime``); True when that tick was seen before (published again)."""
+        again = t.tick in self._ticks or 0 < t.tick <= self.answered
+        self.newest = t
+        if t.tick > self.answered:
+            self._ticks[t.tick] = t
+            if len(self._ticks) > self._keep:
+                for old in sorted(self._ticks)[: len(self._ticks) - self._keep]:
+                    del self._ticks[old]
+        return again
+
+    def next(self) -> Any:
+        """The tick to answer now (None: none): the oldest not answered in lockstep, the newest in real time."""
+        if not self._ticks:
+            return None
+        newest = self._ticks[max(self._ticks)]
+        return newest if newest.realtime else self._ticks[min(self._ticks)]
+
+    def done(self, k: int) -> None:
+        """Tick ``k`` is answered: it and every tick before it are dropped."""
+        self.answered = k
+        for old in [t for t in self._ticks if t <= k]:
+            del self._ticks[old]
+
+    def clear(self) -> None:
+        """Forget every tick (the vehicle side restarted: its ticks start at 1 again)."""
+        self._ticks.clear()
+        self.answered = 0
+        self.newest = None

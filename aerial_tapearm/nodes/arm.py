@@ -5,10 +5,11 @@ alike): the ``arm/command`` samples due (tagged N-1 or earlier, or untagged: 0: 
 N beside this update, so its commands take effect one control tick later, as on a companion computer
 whose mission and driver run concurrently) go to the driver in the order they arrived (a refused one is counted, noted in the driver's state and reported on
 ``arm/status`` as ``last_refusal``); ``ArmDriver.update`` reads the measurement tagged N and writes
-``arm/actuators`` tagged N (:class:`SeamArmBackend`); then it publishes ``arm/status`` (the whole state
+``arm/actuators`` tagged N (:class:`SeamArmBackend`; the vehicle side applies it from t_N+1); then it publishes ``arm/status`` (the whole state
 with the node's counters) and ``arm/joint_states``. In lockstep, when the tick awaits the commanding
 node (``--commander``, ``mission``), it waits for that node's commands tagged N-1 (a keepalive at least)
-before updating, so a run is deterministic.
+before updating, so a run is deterministic. In lockstep it answers every tick in order (the vehicle side
+may already have published N + 1); in real time the newest.
 
 Holding, and saying so in ``arm/status`` (a node alone, over Zenoh):
 - commands stale: the driver's watchdog (``--command-timeout-s`` of simulation time without a command
@@ -32,6 +33,7 @@ from typing import Any
 
 from aerial_tapearm.arm.backend import ActuatorCommand, ArmBackend, ArmMeasurement
 from aerial_tapearm.bus import keys
+from aerial_tapearm.bus.mailbox import TickQueue
 from aerial_tapearm.bus.seam import ArmStatusSample, Tagged
 from aerial_tapearm.errors import TapeArmError, UserError
 from aerial_tapearm.nodes.common import BusArgs, StatusPublisher, add_bus_arguments, run_node
@@ -278,9 +280,8 @@ class ArmSide(Participant):
         self.state: Any = None
         self.active = False
         self.lost_reason: str | None = None
-        self._tick: Any = None
+        self._ticks = TickQueue()
         self._meas: dict[int, ArmMeasurement] = {}
-        self._answered = 0
         self._prev_t_s: float | None = None
         self._last_tick_wall = monotonic_s()
         self._last_lost_pub = 0.0
@@ -304,10 +305,22 @@ class ArmSide(Participant):
         transport.subscribe(keys.ARM_COMMAND, self.commands.on_command)
         transport.watch_alive(self._on_alive)
 
+    @property
+    def _tick(self) -> Any:
+        """The tick received last."""
+        return self._ticks.newest
+
+    @property
+    def _answered(self) -> int:
+        """The tick answered last."""
+        return self._ticks.answered
+
     def _on_tick(self, t: Any) -> None:
         if t.awaited and self.node_id not in t.awaited:
             return
-        self._tick = t
+        if t.tick + 1 < self._ticks.answered:
+            self._ticks.clear()  # a restarted vehicle side: its ticks start at 1 again
+        self._ticks.put(t)
         self._last_tick_wall = monotonic_s()
 
     def _on_meas(self, s: Tagged) -> None:
@@ -326,8 +339,8 @@ class ArmSide(Participant):
 
     # ------------------------------------------------------------------ the tick
     def _fresh(self) -> Any:
-        t = self._tick
-        if t is None or t.tick not in self._meas or t.tick == self._answered:
+        t = self._ticks.next()
+        if t is None or t.tick not in self._meas:
             return None
         return t
 
@@ -344,12 +357,12 @@ class ArmSide(Participant):
         return True
 
     def waiting_for(self) -> str:
-        t = self._tick
+        t = self._ticks.next()
         if t is None:
-            return "a tick"
+            return f"a tick after {self._answered}"
         if t.tick not in self._meas:
             return f"the measurement of tick {t.tick}"
-        return f"the commands tagged {t.tick - 1} from {self.commander}" if t.tick != self._answered else f"a tick after {t.tick}"
+        return f"the commands tagged {t.tick - 1} from {self.commander}"
 
     def wait_s(self) -> float:
         if self.local:
@@ -403,7 +416,7 @@ class ArmSide(Participant):
             self.active = True
             self._prev_wall = monotonic_s()
             self._prev_t_s = self.state.t_s
-            self._answered = t.tick
+            self._ticks.done(t.tick)
             self.updates = 0
             self._publish(self.state, t.tick)
             return
@@ -418,7 +431,7 @@ class ArmSide(Participant):
         self.state = self.driver.update(dt)
         self._prev_t_s = self.state.t_s
         self.updates += 1
-        self._answered = t.tick
+        self._ticks.done(t.tick)
         self.commands.answered_tick = t.tick
         self._publish(self.state, t.tick)
 
@@ -439,9 +452,8 @@ class ArmSide(Participant):
             self.lost_reason = "its liveliness token disappeared" if gone else f"no tick for {now - self._last_tick_wall:.1f} s"
             self.log.warning("peer %s lost at tick %d (%s): holding", self.peer, self._answered, self.lost_reason)
             self.driver.hold()
-            self._tick = None
+            self._ticks.clear()
             self._meas.clear()
-            self._answered = 0
             self.commands.reset()
         if self.lost_reason is not None:
             for c in self.commands.drain():

@@ -4,7 +4,9 @@ The simulator (or the hardware's driver) on the other side publishes ``arm/measu
 N, then ``sim/tick`` N. This backend follows the lockstep handshake of docs/bus.md:
 
 - :meth:`wait_tick` blocks until a tick newer than the last one consumed is there, with its measurement
-  (same session, same priority: the measurement arrives first; the backend still checks the tags);
+  (same session, same priority: the measurement arrives first; the backend still checks the tags); in
+  lockstep that is the oldest tick not consumed (the sim may already have published the next one: it
+  steps tick N with the answers to N - 1), in real time the newest;
 - :meth:`read` consumes that tick and returns its measurement (waiting for it when none is pending);
 - :meth:`write` publishes the actuator command tagged with the consumed tick, then, when ``ack_node`` is
   among the tick's awaited nodes, ``sim/ack/<ack_node>``; the sim steps once every awaited node has acked.
@@ -26,6 +28,7 @@ from aerial_tapearm.arm.spec import ArmSpec
 from aerial_tapearm.bus import keys
 from aerial_tapearm.bus import messages as m
 from aerial_tapearm.bus.guard import GuardedSubscriber
+from aerial_tapearm.bus.mailbox import TickQueue
 from aerial_tapearm.bus.session import DEFAULT_CONFIG, declare_publisher, open_session
 from aerial_tapearm.errors import TapeArmError
 
@@ -82,7 +85,7 @@ class BusArmBackend(ArmBackend):
         self._keys = keys.VehicleKeys(self.vehicle_id)
         self._cond = threading.Condition()
         self._meas: dict[int, ArmMeasurement] = {}  # by tick, the few newest
-        self._tick: Tick | None = None  # newest tick received
+        self._ticks = TickQueue()  # the ticks not consumed yet
         self._consumed: Tick | None = None  # tick whose measurement read() returned last
         self._compute_t0 = 0.0
         self.ticks_skipped = 0
@@ -108,7 +111,9 @@ class BusArmBackend(ArmBackend):
         with self._cond:
             if self._consumed is not None and t.tick <= self._consumed.tick:
                 self.ticks_stale += 1  # a tick at or before the one answered: a restarted sim, or a duplicate
-            self._tick = t
+                if t.tick + 1 < self._consumed.tick:
+                    self._ticks.clear()  # a restarted sim: its ticks start at 1 again
+            self._ticks.put(t)
             self._cond.notify_all()
 
     @property
@@ -134,12 +139,11 @@ class BusArmBackend(ArmBackend):
         self._active = False
 
     def _ready(self) -> Tick | None:
-        """The newest tick if it is new and its measurement is here (call with the lock held)."""
-        t = self._tick
+        """The tick to consume next if its measurement is here (call with the lock held): ticks consumed, or the same tick
+        published again (for a node that rejoined), are answered already."""
+        t = self._ticks.next()
         if t is None or t.tick not in self._meas:
             return None
-        if self._consumed is not None and t.tick == self._consumed.tick:
-            return None  # consumed, or the same tick published again (for a node that rejoined): answered already
         return t
 
     def wait_tick(self, timeout_s: float) -> Tick | None:
@@ -152,7 +156,7 @@ class BusArmBackend(ArmBackend):
         """Forget the ticks and measurements seen (the sim restarted: its ticks start at 1 again)."""
         with self._cond:
             self._meas.clear()
-            self._tick = None
+            self._ticks.clear()
             self._consumed = None
 
     @property
@@ -170,6 +174,7 @@ class BusArmBackend(ArmBackend):
             if self._consumed is not None and t.t_s - self._consumed.t_s > 1.5 * t.control_dt_s:
                 self.ticks_skipped += round((t.t_s - self._consumed.t_s) / t.control_dt_s) - 1
             self._consumed = t
+            self._ticks.done(t.tick)
             self._compute_t0 = time.monotonic()
             return self._meas[t.tick]
 

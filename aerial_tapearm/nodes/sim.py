@@ -11,10 +11,17 @@ SIH runs next to its physics. What crosses the seam, once per control tick N:
 - in: ``arm/actuators`` tagged N (the arm driver's answer), ``vehicle/setpoint`` tagged N (the mission's),
   and ``sim/ack/<node>`` N from any other awaited node.
 
-Lockstep: it steps tick N once every awaited node has answered N, then publishes N + 1. A node that
-leaves (its liveliness token goes) is waited for up to ``rejoin_timeout_s``, and tick N is published
-again when it is back. Real time: it steps on the wall clock with the latest inputs, and a tick whose
-answers were not all there at its deadline is a deadline miss.
+The answers to tick N take effect one control tick later, over [t_N+1, t_N+2]: the vehicle side steps
+tick N (from t_N to t_N+1) with the answers to tick N - 1, as an autopilot flies the setpoint that came
+in during the last period while the companion computer works out the next one. So the vehicle side and
+the companion side compute at the same time, each on its own core, and a tick's exchange is hidden
+behind the physics of the next (docs/bus.md, "the handshake").
+
+Lockstep: it steps tick N once every awaited node has answered N - 1, then publishes N + 1. A node that
+leaves (its liveliness token goes) is waited for up to ``rejoin_timeout_s``, and the tick is published
+again when it is back (the next step then waits for the answers to that tick itself). Real time: it
+steps on the wall clock, and a tick whose due answers were not all there at its deadline is a deadline
+miss (it then steps with the newest it has).
 
 ``tapearm node sim`` runs it alone over Zenoh (:func:`main`): from ``--scenario FILE`` (vehicle, world,
 seed, autopilot) or ``--vehicle`` (the scene alone). It prints a closing JSON line ``{"sim_summary": ...}``
@@ -87,11 +94,17 @@ class VehicleSide(Participant):
         self.dt_s = float(world.control_dt_s)
         self.backend = world.make_backend()
         self.tick = 0  # the tick whose state was published last
+        self.due = 0  # the tick whose answers the next step applies (the one before self.tick; 0: none)
         self.thrusts_n: tuple[float, ...] = (0.0,) * 4
-        self._arm: dict[int, Any] = {}
-        self._setpoint: Any = None
+        self._arm: dict[int, Any] = {}  # actuator commands by tick, not yet applied
+        self._setpoints: dict[int, Any] = {}  # tagged setpoints by tick, not yet in force
+        self._untagged_setpoint: Any = None  # an untagged one (a commander outside the lockstep): in force at the next step
+        self._setpoint_newest = 0  # the highest tick a setpoint was tagged with
+        self._setpoint: Any = None  # the setpoint in force
         self._meas: Any = None
         self._applied_arm = 0
+        self._consumed = 0  # the tick whose answers the last step applied
+        self._sent_wall: dict[int, float] = {}  # when each tick was published, wall s (for the round trip)
         self.acked: dict[str, int] = {}
         self.alive: set[str] = set()
         self.left: list[str] = []
@@ -100,7 +113,7 @@ class VehicleSide(Participant):
         self.rejoins = 0
         self.stepped = 0
         self.round_trips_s: list[float] = []
-        self._sent_wall = 0.0
+        self._last_sent_wall = 0.0
         self._next_wall = 0.0
         self._t0_wall = monotonic_s()
         self._gone_since: float | None = None
@@ -125,23 +138,40 @@ class VehicleSide(Participant):
         self.backend.activate()
 
     def _on_arm(self, s: Tagged) -> None:
-        if 0 < s.tick < self.tick:
+        if 0 < s.tick <= self._consumed:
             if s.tick <= self._applied_arm:
                 return  # a second write of a tick already applied
-            self.stale_actuators += 1  # a tick's command that came after the tick was stepped
+            self.stale_actuators += 1  # a tick's command that came after the step that was to apply it
             if not self.realtime:
                 return
             # real time: late, but the newest the arm has said; applied at the next step (hardware in the loop answers late every tick)
         self._arm[s.tick] = s.value
         for old in [k for k in self._arm if k < s.tick - 8]:
             del self._arm[old]
+        self._note_answer()
 
     def _on_setpoint(self, s: Any) -> None:
-        if self._setpoint is None or s.tick >= self._setpoint.tick or s.tick == 0:
-            self._setpoint = s
+        if s.tick == 0:
+            self._untagged_setpoint = s
+            return
+        self._setpoint_newest = max(self._setpoint_newest, s.tick)
+        if s.tick > self._consumed or self.realtime:
+            self._setpoints[s.tick] = s
+            for old in [k for k in self._setpoints if k < s.tick - 8]:
+                del self._setpoints[old]
+        self._note_answer()
 
     def _on_ack(self, a: Any) -> None:
         self.acked[a.node_id] = max(self.acked.get(a.node_id, 0), a.tick)
+        self._note_answer()
+
+    def _note_answer(self) -> None:
+        """An answer came: once the oldest published tick not yet answered has all of its answers, its round trip (wall s) is kept."""
+        while self._sent_wall:
+            k = min(self._sent_wall)
+            if not all(self._answered(a, k) for a in self.awaited):
+                return
+            self.round_trips_s.append(monotonic_s() - self._sent_wall.pop(k))
 
     def _on_alive(self, node: str, alive: bool) -> None:
         if alive:
@@ -152,18 +182,20 @@ class VehicleSide(Participant):
 
     # ------------------------------------------------------------------ the tick
     def _answered(self, node: str, k: int) -> bool:
-        """A node has answered tick k: the arm with its actuator command tagged k (an ack alone is not enough: the
-        ack may be delivered before the command it follows), the mission with its setpoint tagged k or its ack,
-        any other node with its ack."""
+        """A node has answered tick k (0: nothing to answer): the arm with its actuator command tagged k (an ack alone
+        is not enough: the ack may be delivered before the command it follows), the mission with its setpoint
+        tagged k or its ack, any other node with its ack."""
+        if k <= 0:
+            return True
         if node == self.arm_node:
-            return k in self._arm
+            return k in self._arm or (k <= self._applied_arm)
         if self.acked.get(node, 0) >= k:
             return True
-        return node == self.setpoint_node and self._setpoint is not None and self._setpoint.tick >= k
+        return node == self.setpoint_node and self._setpoint_newest >= k
 
     def complete(self) -> bool:
-        """Every awaited node has answered the tick published last."""
-        return all(self._answered(a, self.tick) for a in self.awaited)
+        """Every awaited node has answered the tick the next step applies (:attr:`due`)."""
+        return all(self._answered(a, self.due) for a in self.awaited)
 
     def ready(self) -> bool:
         if self.tick == 0:
@@ -178,8 +210,8 @@ class VehicleSide(Participant):
         return 0.05
 
     def waiting_for(self) -> str:
-        missing = [a for a in self.awaited if not self._answered(a, self.tick)]
-        return f"the answers of {', '.join(missing) or 'nobody'} to tick {self.tick}"
+        missing = [a for a in self.awaited if not self._answered(a, self.due)]
+        return f"the answers of {', '.join(missing) or 'nobody'} to tick {self.due}"
 
     def step(self) -> None:
         if self.tick == 0:
@@ -192,24 +224,24 @@ class VehicleSide(Participant):
             self._next_wall = monotonic_s()
             self._publish(1)
             return
-        k = self.tick
+        k, due = self.tick, self.due
         if self.realtime:
             if not self.complete():
                 self.deadline_misses += 1
-            arm = self._arm[max(self._arm)] if self._arm else None
-            newest = max(self._arm) if self._arm else 0
-            if arm is not None and newest != self._applied_arm:
-                self.backend.write(arm)
+            # the newest command up to the due tick; a late one (an older tick) when nothing newer came
+            newest = max((t for t in self._arm if t <= due), default=0)
+            if newest and newest != self._applied_arm:
+                self.backend.write(self._arm[newest])
                 self._applied_arm = newest
         else:
-            self.round_trips_s.append(monotonic_s() - self._sent_wall)
-            arm = self._arm.pop(k, None)
+            arm = self._arm.pop(due, None)
             if arm is not None:
                 self.backend.write(arm)  # the setpoints of a passive backend; the physics steps below
-                self._applied_arm = k
-            for old in [t for t in self._arm if t <= k]:
-                del self._arm[old]
-        sp = self._setpoint
+                self._applied_arm = due
+        for old in [t for t in self._arm if t <= max(due, self._applied_arm)]:
+            del self._arm[old]
+        self._consumed = max(self._consumed, due)
+        sp = self._take_setpoint(due)
         if self.autopilot is not None and sp is not None:
             self.autopilot.set_setpoint(sp.setpoint.position_world_m, sp.setpoint.velocity_world_m_s, sp.motors_enabled)
         if self.autopilot is not None:
@@ -231,15 +263,29 @@ class VehicleSide(Participant):
                 self._next_wall = monotonic_s()  # far behind (a stall): resynchronise rather than race
         self._publish(k + 1)
 
+    def _take_setpoint(self, due: int) -> Any:
+        """The setpoint in force for the step that applies the answers to tick ``due``: the newest tagged ``due`` or
+        before (in lockstep, the one tagged ``due``), or an untagged one that came since the last step."""
+        ready = [t for t in self._setpoints if t <= due]
+        if ready:
+            self._setpoint = self._setpoints[max(ready)]
+            for t in ready:
+                del self._setpoints[t]
+        if self._untagged_setpoint is not None:
+            self._setpoint, self._untagged_setpoint = self._untagged_setpoint, None
+        return self._setpoint
+
     def _rotors(self, t_s: float, sample: Any, wrench: Any) -> tuple[float, ...]:
         self.thrusts_n = self.autopilot.rotor_thrusts_n(t_s, sample, wrench)
         return self.thrusts_n
 
-    def _publish(self, k: int) -> None:
+    def _publish(self, k: int, due: int | None = None) -> None:
+        """Publish the state of tick ``k``; the next step applies the answers to tick ``due`` (default ``k - 1``)."""
         w = self.world
         t_s = w.time_s
         ns = timebase.to_ns(t_s)
         self.tick = k
+        self.due = k - 1 if due is None else due
         if self._pub_odom is not None:
             estimate = self.autopilot.odometry() if self.autopilot is not None else None  # a SITL autopilot's own estimate
             self._pub_odom(Stamped(ns, estimate if estimate is not None else w.vehicle_sample()))
@@ -249,7 +295,9 @@ class VehicleSide(Participant):
         self._pub_meas(Tagged(k, t_s, self._meas))
         self._pub_truth(Tagged(k, t_s, w.ground_truth()))
         self._pub_clock(Stamped(ns, None))
-        self._sent_wall = monotonic_s()
+        self._last_sent_wall = self._sent_wall[k] = monotonic_s()
+        for old in [t for t in self._sent_wall if t < k - 8]:
+            del self._sent_wall[old]
         self._pub_tick(TickInfo.at(k, t_s, self.dt_s, self.awaited, self.realtime, self.dt_s))
 
     # ------------------------------------------------------------------ a node alone
@@ -278,12 +326,12 @@ class VehicleSide(Participant):
             self.left.clear()
             self.rejoins += 1
             self._arm.pop(self.tick, None)
-            self._publish(self.tick)  # the node that came back starts from this tick's state
+            self._publish(self.tick, due=self.tick)  # the node that came back starts from this tick's state; the next step waits for its answer to it
             return
         self.left = [a for a in self.left if a not in self.alive]
-        if now - self._sent_wall > self.ack_timeout_s:
-            late = [a for a in self.awaited if not self._answered(a, self.tick)]
-            raise NodeExit(1, f"no answer to tick {self.tick} (t = {self.world.time_s:.3f} s) from {','.join(late)} within {self.ack_timeout_s:g} s: lockstep cannot continue")
+        if now - self._last_sent_wall > self.ack_timeout_s:
+            late = [a for a in self.awaited if not self._answered(a, self.due)]
+            raise NodeExit(1, f"no answer to tick {self.due} (t = {self.world.time_s:.3f} s) from {','.join(late)} within {self.ack_timeout_s:g} s: lockstep cannot continue")
 
     def summary(self) -> dict[str, Any]:
         """The run's figures: control ticks stepped, simulated time, stale actuator commands, deadline misses, rejoins, round trips."""

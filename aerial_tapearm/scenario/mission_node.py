@@ -4,8 +4,10 @@ Per control tick N it waits for the vehicle side's state of tick N (``sim/tick``
 and ``arm/wrench`` stamped t_N, ``sim/ground_truth`` N) and the arm's state after tick N-1
 (``arm/status`` N-1), builds the :class:`~aerial_tapearm.scenario.mission.TickView`, and publishes the
 mission's answer: the arm commands tagged N (each with its place among the tick's, a keepalive at
-least from tick 2) and ``vehicle/setpoint`` tagged N. In real time it waits a short grace for the
-tick's inputs, then decides with the newest it has. A driver that restarted (its update count falls
+least from tick 2) and ``vehicle/setpoint`` tagged N; the vehicle side flies that setpoint from t_N+1.
+In lockstep it answers every tick in order (the vehicle side may already have published N + 1); in
+real time it answers the newest, waiting a short grace for the tick's inputs, then deciding with the
+newest it has. A driver that restarted (its update count falls
 back) makes the mission start the running step again.
 """
 
@@ -18,7 +20,7 @@ import numpy as np
 
 from aerial_tapearm.arm.commander import DriverCommand
 from aerial_tapearm.bus import keys
-from aerial_tapearm.bus.mailbox import Mailbox
+from aerial_tapearm.bus.mailbox import Mailbox, TickQueue
 from aerial_tapearm.bus.seam import ArmCommandSample, SetpointSample
 from aerial_tapearm.control.flight import Setpoint
 from aerial_tapearm.nodes.loop import Participant, monotonic_s
@@ -43,7 +45,7 @@ class MissionSide(Participant):
         self.log = log or logging.getLogger("aerial_tapearm.scenario.mission_node")
         self.flying = mission.has_vehicle
         self.box = Mailbox(64)
-        self.tick: Any = None
+        self.ticks = TickQueue()
         self.tick_wall = 0.0
         self.odom: dict[int, Any] = {}
         self.wrench: dict[int, Any] = {}
@@ -67,12 +69,16 @@ class MissionSide(Participant):
         if self.flying:
             transport.subscribe(keys.VEHICLE_ODOMETRY, lambda s: self.box.keep(self.odom, s.stamp_ns, s.value))
 
+    @property
+    def tick(self) -> Any:
+        """The tick it answers next (None: none waiting)."""
+        return self.ticks.next()
+
     def _on_tick(self, t: Any) -> None:
         if t.awaited and self.node_id not in t.awaited:
             return
-        if self.tick is not None and t.tick == self.tick.tick:
+        if self.ticks.put(t):
             self._again = t.tick
-        self.tick = t
         self.tick_wall = monotonic_s()
 
     def _complete(self, t: Any) -> bool:
@@ -87,7 +93,7 @@ class MissionSide(Participant):
 
     def ready(self) -> bool:
         t = self.tick
-        if t is None or t.tick == self.answered:
+        if t is None:
             return False
         if self._complete(t):
             return True
@@ -115,8 +121,10 @@ class MissionSide(Participant):
                     self.mission.restart_step()
                 self._last_updates = st.updates
         if self.prev_tick and arm is None:
+            self.ticks.done(k)
             return  # real time, starting up: no arm state yet; wait for the next tick
         self.answered = k
+        self.ticks.done(k)
         self.last_t_s = t.t_s
         out = self.mission.tick(TickView(tick=k, t_s=t.t_s, arm=arm, vehicle=sample, wrench=wrench, truth=truth))
         if out is None:
