@@ -1,4 +1,5 @@
-"""``tapearm up``: a scenario over the bus, every node a real process on loopback (real Zenoh, scouting off).
+"""``tapearm up``: a scenario over the bus, the vehicle side and the recorder real processes on loopback (real Zenoh,
+scouting off), the companion's nodes (mission, arm driver) composed in the launcher, or the arm a process of its own.
 
 Lockstep over the bus must give the in-process summary exactly: the nodes compute with the same
 numbers in the same order (times on the nanosecond grid, float64 on the wire), so every field but the
@@ -38,6 +39,9 @@ def test_lockstep_over_the_bus_matches_in_process_exactly(name: str, tmp_path: P
     run = bus.summary["run"]
     assert run["transport"] == "bus" and run["timing"] == "lockstep"
     assert all(n["starts"] == 1 for n in run["nodes"].values()), run["nodes"]
+    # the companion computer's nodes composed in the launcher: the arm's samples reach the mission in memory, and the
+    # recorder (another process) over Zenoh; the vehicle side is a process of its own
+    assert run["companion_process"] == ["mission", "arm"] and set(run["nodes"]) == {"sim", "recorder"}, run
     assert run["sim"]["stale_actuators"] == 0 and run["sim"]["rejoins"] == 0, run["sim"]
     a, b = _comparable(local.summary), _comparable(bus.summary)
     diff = {k: (a[k], b.get(k)) for k in a if a[k] != b.get(k)}
@@ -70,6 +74,7 @@ def test_a_killed_and_restarted_arm_node_is_survived(tmp_path: Path) -> None:
     run = result.summary["run"]
     assert result.passed, (result.summary["failure"], result.summary["checks"], (tmp_path / "nodes" / f"{node}.log").read_text()[-3000:])
     assert run["nodes"][node]["starts"] == 2 and run["restarts"][0]["node"] == node
+    assert run["companion_process"] == ["mission"], run  # a restart needs the arm in a process of its own
     assert run["sim"]["rejoins"] >= 1, run["sim"]
     steps = {s["label"]: s for s in result.summary["steps"]}
     assert all(s["status"] == "done" for s in steps.values()), steps

@@ -80,12 +80,13 @@ class GuardedSubscriber:
         decoder: ``decoder(key, payload, schema) -> msg``: how a payload becomes what the handler gets,
             raising ``BusMessageError`` for a bad one (default :func:`aerial_tapearm.bus.messages.decode`,
             a rosbags message object; the hot path's decoders in ``messages`` return the project's values).
+        remote_only: Take only samples from other sessions (a transport that delivers its own in memory).
     """
 
     def __init__(self, session: zenoh.Session, key_expr: str, handler: Callable[[str, Any], None] | None = None, *,
                  log_interval_s: float = 10.0, logger: logging.Logger | None = None,
                  raw_handler: Callable[[str, Any, bytes, int], None] | None = None,
-                 decoder: Callable[[str, bytes, str | None], Any] | None = None) -> None:
+                 decoder: Callable[[str, bytes, str | None], Any] | None = None, remote_only: bool = False) -> None:
         if handler is None and raw_handler is None:
             raise ValueError("GuardedSubscriber needs a handler or a raw_handler")
         self.key_expr = key_expr
@@ -98,7 +99,9 @@ class GuardedSubscriber:
         self._counters: dict[str, KeyCounters] = {}
         self._last_log: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
-        self._subscriber = session.declare_subscriber(key_expr, self._on_sample)
+        # remote_only: a transport that delivers its own process's samples in memory takes only other sessions' here
+        origin = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
+        self._subscriber = session.declare_subscriber(key_expr, self._on_sample, allowed_origin=origin)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         # Zenoh's callback thread: nothing may escape from here.

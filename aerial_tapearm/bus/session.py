@@ -157,13 +157,14 @@ def close_open_sessions() -> int:
     return closed
 
 
-def declare_publisher(session: zenoh.Session, key_expr: str, *, block: bool | None = None) -> zenoh.Publisher:
+def declare_publisher(session: zenoh.Session, key_expr: str, *, block: bool | None = None, remote_only: bool = False) -> zenoh.Publisher:
     """A publisher on a concrete key, with the QoS and the encoding (``application/cdr;<type>``) of its topic.
 
     Args:
         session: The session.
         key_expr: A key from :func:`keys.key` (never a wildcard).
         block: Override the congestion control (real-time mode publishes sensor streams with ``block=False``).
+        remote_only: Send only to other sessions (a transport that delivers to its own process in memory).
 
     Raises:
         BusConfigError: A wildcard or a key that is not one of ours.
@@ -181,6 +182,7 @@ def declare_publisher(session: zenoh.Session, key_expr: str, *, block: bool | No
         priority=_PRIORITIES[q.priority],
         express=q.express,
         reliability=zenoh.Reliability.RELIABLE if q.reliable else zenoh.Reliability.BEST_EFFORT,
+        allowed_destination=zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY,
     )
 
 

@@ -3,6 +3,11 @@
 Publishers get the QoS of their topic (:data:`aerial_tapearm.bus.keys.TOPICS`); subscriptions are
 :class:`~aerial_tapearm.bus.guard.GuardedSubscriber` objects, so a malformed payload is counted and
 dropped, never delivered; liveliness tokens say which nodes are there.
+
+Participants that share a transport (a process's composed nodes, :func:`aerial_tapearm.nodes.loop.run_alone`)
+get each other's objects in memory, at once and in order, as :class:`~aerial_tapearm.bus.transport.MemoryTransport`
+delivers them; Zenoh carries a sample only to other sessions (publishers and subscribers are declared
+remote-only), so nothing arrives twice.
 """
 
 from __future__ import annotations
@@ -35,19 +40,31 @@ class ZenohTransport(Transport):
         self._pubs: list[Any] = []
         self._tokens: list[Any] = []
         self._watchers: list[Any] = []
+        self._local: dict[tuple[str, str | None], list[Handler]] = {}
 
     def publisher(self, topic: str, node_id: str | None = None, *, drop_when_congested: bool = False) -> Callable[[Any], None]:
         encode = codec_of(topic).encode
-        pub = declare_publisher(self.session, keys.key(topic, self.vehicle_id, node_id), block=False if drop_when_congested else None)
+        pub = declare_publisher(self.session, keys.key(topic, self.vehicle_id, node_id), block=False if drop_when_congested else None, remote_only=True)
         self._pubs.append(pub)
         put = pub.put
+        exact = self._local.setdefault((topic, node_id), [])
+        wild = self._local.setdefault((topic, None), []) if node_id is not None else []
+        cond = self.cond
 
         def publish(obj: Any) -> None:
+            if exact or wild:  # this process's own subscribers: in memory
+                with cond:
+                    for h in exact:
+                        h(obj)
+                    for h in wild:
+                        h(obj)
+                    cond.notify_all()
             put(encode(obj))
 
         return publish
 
     def subscribe(self, topic: str, handler: Handler, node_id: str | None = None) -> None:
+        self._local.setdefault((topic, node_id), []).append(handler)
         decode = codec_of(topic).decode
         per_node = keys.TOPICS[topic].per_node
         expr = keys.key(topic, self.vehicle_id, node_id) if (node_id is not None or not per_node) else keys.pattern(topic, self.vehicle_id)
@@ -58,7 +75,7 @@ class ZenohTransport(Transport):
                 handler(obj)
                 cond.notify_all()
 
-        self._guards.append(GuardedSubscriber(self.session, expr, deliver, decoder=lambda _k, p, s: decode(p, s)))
+        self._guards.append(GuardedSubscriber(self.session, expr, deliver, decoder=lambda _k, p, s: decode(p, s), remote_only=True))
 
     def declare_alive(self, node_id: str) -> None:
         self._tokens.append(declare_alive(self.session, self.vehicle_id, node_id))

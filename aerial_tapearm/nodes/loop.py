@@ -109,30 +109,49 @@ def run_in_process(participants: Sequence[Participant], transport: Transport, *,
             after_round()
 
 
-def run_alone(participant: Participant, transport: Transport, stop: threading.Event, *, on_idle: Callable[[], None] | None = None,
-              after_step: Callable[[], None] | None = None) -> None:
-    """Run one participant until it has finished or ``stop`` is set: wait for it to be ready, step it.
+def run_alone(participant: Participant | Sequence[Participant], transport: Transport, stop: threading.Event, *,
+              on_idle: Callable[[], None] | None = None, after_step: Callable[[], None] | None = None) -> None:
+    """Run one participant (or several: a process's participants) until one has finished or ``stop`` is set.
+
+    Wait until one of them is ready and step every one that is, in the order given; when the wait times
+    out, call :meth:`Participant.idle` of each. Several participants in one process are the companion
+    computer's nodes composed in one process, as a ROS 2 component container does: they share the
+    transport, so what one publishes reaches the other in memory (``ZenohTransport``) and crosses the
+    network only for subscribers in other processes.
 
     Args:
-        participant: The participant.
-        transport: Its transport (a Zenoh one; deliveries notify its condition).
+        participant: The participant, or the participants in their order within a round.
+        transport: Their transport (a Zenoh one; deliveries notify its condition).
         stop: Set by SIGINT/SIGTERM.
-        on_idle: Called after the participant's own :meth:`Participant.idle` (a launcher checks its nodes).
-        after_step: Called after every step (a node's 1 Hz status).
+        on_idle: Called after the participants' own :meth:`Participant.idle` (a launcher checks its nodes).
+        after_step: Called after every round that stepped (a node's 1 Hz status).
     """
-    participant.attach(transport)
-    transport.declare_alive(participant.node_id)
-    participant.start()
+    parts = [participant] if isinstance(participant, Participant) else list(participant)
+    for p in parts:
+        p.attach(transport)
+    for p in parts:
+        transport.declare_alive(p.node_id)
+    for p in parts:
+        p.start()
     cond = transport.cond
-    while not stop.is_set() and not participant.finished:
+
+    def any_ready() -> bool:
+        return any(p.ready() for p in parts)
+
+    while not stop.is_set() and not any(p.finished for p in parts):
         # ready, step and idle run with the condition held: the transport's deliveries (other threads) wait, so a
         # participant sees one consistent set of inputs for the whole of a step
         with cond:
-            ok = cond.wait_for(participant.ready, timeout=participant.wait_s())
+            ok = cond.wait_for(any_ready, timeout=min(p.wait_s() for p in parts))
             if ok:
-                participant.step()
+                for p in parts:
+                    if p.ready():
+                        p.step()
+                        if p.finished:
+                            break
             else:
-                participant.idle()
+                for p in parts:
+                    p.idle()
         hook = after_step if ok else on_idle
         if hook is not None:
             hook()

@@ -1,9 +1,13 @@
-"""A scenario over the bus (``tapearm up``): the vehicle side, the arm driver and a recorder as separate processes
-on loopback, the scenario's mission in this one: the one tick loop over Zenoh.
+"""A scenario over the bus (``tapearm up``): the vehicle side and a recorder as separate processes on loopback,
+the companion computer's nodes (the mission, the arm driver) in this one: the one tick loop over Zenoh.
 
 This process hosts the bus (it listens on a free loopback port; the nodes connect to it, scouting off)
-and runs the :class:`~aerial_tapearm.scenario.mission_node.MissionSide` participant, the same one
-``tapearm run`` runs in memory. Each control tick the vehicle side publishes its state; the mission and
+and runs the companion side: the :class:`~aerial_tapearm.scenario.mission_node.MissionSide` and
+:class:`~aerial_tapearm.nodes.arm.ArmSide` participants, the same ones ``tapearm run`` runs in memory,
+composed in one process as a ROS 2 component container composes nodes (what one publishes reaches the
+other in memory; the vehicle side's samples come over Zenoh). The arm driver runs as its own node
+process instead when a restart names it (``--restart arm@...``: a process to kill) and with the arm's
+motors (hardware in the loop). Each control tick the vehicle side publishes its state; the mission and
 the arm answer it; the vehicle side steps one control period, its autopilot's rate loop inside it. It
 writes the same ``summary.json`` as ``tapearm run``: in lockstep the same numbers (the participants
 compute with the same inputs in the same order; only the wall time differs), with
@@ -12,7 +16,8 @@ compute with the same inputs in the same order; only the wall time differs), wit
 Node processes (their output in ``out/nodes/<node>.log``):
 
 - ``sim``: ``python -m aerial_tapearm.nodes.sim --scenario FILE --await arm,mission`` (physics, sensors, autopilot);
-- ``arm``: ``python -m aerial_tapearm.nodes.arm --driver-config out/nodes/driver_config.json --commander mission``;
+- ``arm`` (only when restarted, or on the motors): ``python -m aerial_tapearm.nodes.arm --driver-config
+  out/nodes/driver_config.json --commander mission``;
 - ``recorder``: every key into ``out/bus.mcap`` (unless ``record=False``).
 
 ``restarts`` kill a node (SIGKILL) at a simulated time and start it again after a wall-clock delay: in
@@ -46,6 +51,8 @@ MISSION_NODE = "mission"
 START_TIMEOUT_S = 90.0  # wall time the nodes get to start and the first tick to come
 REJOIN_TIMEOUT_S = 60.0  # how long the sim waits for a node that left (restarts)
 TICK_TIMEOUT_S = 5.0  # longest wall wait for the next tick once the nodes run (outside restarts)
+ARM_TICK_TIMEOUT_S = 5.0  # the arm driver reports its peer lost after this long without a tick, wall s
+ARM_COMMAND_TIMEOUT_S = 0.2  # the arm driver holds after this long without a command while moving, s (tapearm node arm's default)
 STOP_TIMEOUT_S = 15.0
 
 
@@ -209,11 +216,11 @@ def run_over_bus(
     sim_args += ["--autopilot", spec.autopilot.kind, "--autopilot-instance", str(autopilot_instance), "--out", str(out.resolve())]
     if autopilot_bin:
         sim_args += ["--autopilot-bin", str(Path(autopilot_bin).expanduser().resolve())]
-    nodes: dict[str, _Node] = {
-        "sim": _Node("sim", sim_args, nodes_dir / "sim.log"),
-        "arm": _Node("arm", [*common, "--driver-config", str(nodes_dir / "driver_config.json"), "--commander", MISSION_ID, "--tick-timeout-s", "5",
-                             *_hardware_args(arm_hardware)], nodes_dir / "arm.log"),
-    }
+    arm_process = arm_hardware is not None or any(r.node == "arm" for r in restarts or [])
+    nodes: dict[str, _Node] = {"sim": _Node("sim", sim_args, nodes_dir / "sim.log")}
+    if arm_process:
+        nodes["arm"] = _Node("arm", [*common, "--driver-config", str(nodes_dir / "driver_config.json"), "--commander", MISSION_ID,
+                                     "--tick-timeout-s", str(ARM_TICK_TIMEOUT_S), *_hardware_args(arm_hardware)], nodes_dir / "arm.log")
     if gcs:
         signing = ["--signing-key", str(Path(gcs_signing_key).resolve())] if gcs_signing_key else []
         nodes["mavlink"] = _Node("mavlink_arm", [*common, "--gcs", gcs, "--driver-config", str(nodes_dir / "driver_config.json"), *signing],
@@ -234,6 +241,13 @@ def run_over_bus(
 
     transport = ZenohTransport(open_session(connect=[], listen=[endpoint]), vehicle_id, close_session=True)
     side = MissionSide(mission, node_id=MISSION_ID)
+    companion: list[Any] = [side]
+    if not arm_process:  # the arm driver beside the mission, as tapearm node arm would run it
+        from aerial_tapearm.nodes.arm import ArmSide, load_driver_config
+        from aerial_tapearm.vehicle.spec import load_vehicle_spec
+
+        companion.append(ArmSide(load_vehicle_spec(spec.vehicle).arm, load_driver_config(str(nodes_dir / "driver_config.json"), ARM_COMMAND_TIMEOUT_S),
+                                 commander=MISSION_ID, tick_timeout_s=ARM_TICK_TIMEOUT_S))
 
     def say(msg: str, *a: Any) -> None:
         if log is not None:
@@ -276,7 +290,7 @@ def run_over_bus(
         for n in nodes.values():
             n.start()
         say("bus on %s: nodes %s", endpoint, ", ".join(nodes))
-        run_alone(side, transport, stop, on_idle=supervise, after_step=supervise)
+        run_alone(companion, transport, stop, on_idle=supervise, after_step=supervise)
     except NodeExit as exc:
         failure = str(exc)
     except TapeArmError as exc:
@@ -298,6 +312,7 @@ def run_over_bus(
     extra = {"run": {"transport": "bus", "timing": timing, "vehicle_id": vehicle_id, "endpoint": endpoint, "autopilot": ap,
                      "arm_backend": "dynamixel" if arm_hardware is not None else "simulation",
                      "nodes": {n.name: {"starts": n.starts, "exit_codes": n.exit_codes, "log": f"nodes/{n.log_path.name}"} for n in nodes.values()},
+                     "companion_process": [p.node_id for p in companion],
                      "restarts": restart_log, "sim": sim_summary, "mission_late_ticks": side.late_ticks}}
     arts = {"bus_log": "bus.mcap"} if record else {}
     return mission.finish(side.last_t_s, wall, plots=plots, extra=extra, artifacts=arts)
