@@ -96,14 +96,20 @@ def main() -> dict[str, Any]:
             print(f"round {i + 1} of {args.repeat}", file=sys.stderr, flush=True)
             rounds.append(_one_round(Path(args.keep or tmp) / f"round_{i}"))
 
-    def median(run: str, key: str) -> float:
-        return float(statistics.median(r[run][key] if r[run][key] is not None else 1.0 for r in rounds))
+    def median(run: str, key: str) -> float | None:
+        """The median over the rounds that have the figure (None when none has: a run with no control tick)."""
+        have = [r[run][key] for r in rounds if r[run].get(key) is not None]
+        return float(statistics.median(have)) if have else None
+
+    def at_least(x: float | None, target: float) -> bool:
+        return x is not None and x >= target
 
     figures = {
         "in_process_real_time_factor": median("deploy_in_process", "real_time_factor"),
         "lockstep_real_time_factor": median("deploy_bus_lockstep", "real_time_factor"),
         "lockstep_ratio_to_in_process": median("deploy_bus_lockstep", "ratio_to_in_process"),
         "lockstep_tick_round_trip_median_us": median("deploy_bus_lockstep", "tick_round_trip_median_us"),
+        "lockstep_tick_round_trip_p99_us": median("deploy_bus_lockstep", "tick_round_trip_p99_us"),
         "realtime_deploy_late_fraction": median("deploy_bus_realtime", "late_fraction"),
         "realtime_grasp_late_fraction": median("grasp_bus_realtime", "late_fraction"),
     }
@@ -119,9 +125,10 @@ def main() -> dict[str, Any]:
         "each_round": rounds,
         "targets": {"lockstep_real_time_factor": TARGET_RTF, "lockstep_ratio_to_in_process": TARGET_RATIO, "realtime_late_fraction_below": TARGET_LATE},
         "targets_met": {
-            "lockstep_real_time_factor": figures["lockstep_real_time_factor"] >= TARGET_RTF,
-            "lockstep_ratio_to_in_process": figures["lockstep_ratio_to_in_process"] >= TARGET_RATIO,
-            "realtime_deploy_and_grasp": passed and max(figures["realtime_deploy_late_fraction"], figures["realtime_grasp_late_fraction"]) < TARGET_LATE,
+            "lockstep_real_time_factor": at_least(figures["lockstep_real_time_factor"], TARGET_RTF),
+            "lockstep_ratio_to_in_process": at_least(figures["lockstep_ratio_to_in_process"], TARGET_RATIO),
+            "realtime_deploy_and_grasp": passed and all(figures[k] is not None and figures[k] < TARGET_LATE  # type: ignore[operator]
+                                                        for k in ("realtime_deploy_late_fraction", "realtime_grasp_late_fraction")),
         },
     }
     emit(out, args.out, indent=2)

@@ -440,6 +440,15 @@ def test_docs_key_table_lists_every_key() -> None:
     assert re.search(r"zenoh-bridge-ros2dds", doc)
 
 
+def test_docs_key_table_gives_each_keys_qos() -> None:
+    """The QoS column of docs/bus.md's key table is the QoS each key is published with (keys.TOPICS)."""
+    rows = {line.split(" | ")[0].split("/<vehicle_id>/")[1].rstrip("`").removesuffix("/<node_id>"): line.split(" | ")
+            for line in (ROOT / "docs/bus.md").read_text().splitlines() if line.startswith("| `tapearm/v1/<vehicle_id>/")}
+    for name, topic in keys.TOPICS.items():
+        want = topic.qos.describe() if topic.msgtype else "liveliness"  # a token carries no samples
+        assert rows[name][3] == want, (name, rows[name][3], want)
+
+
 # ----------------------------------------------------------------------------- the hot path
 def test_hot_path_encoders_give_the_reference_bytes_and_values_back() -> None:
     """The fast encoders give exactly the bytes of ``encode`` of the message objects, and the fast decoders give

@@ -55,6 +55,14 @@ class Qos:
     priority: int = PRIORITY_DATA
     express: bool = False
 
+    def describe(self) -> str:
+        """In words, as docs/bus.md's key table gives it: ``reliable, block, 2 interactive_high, express``."""
+        return ", ".join(("reliable" if self.reliable else "best effort", "block" if self.block else "drop",
+                          f"{self.priority} {PRIORITY_NAMES[self.priority]}", "express" if self.express else "no"))
+
+
+PRIORITY_NAMES = {1: "real_time", 2: "interactive_high", 3: "interactive_low", 4: "data_high", 5: "data", 6: "data_low", 7: "background"}
+
 
 # The lockstep path (sim outputs, controller outputs, tick and acks) shares one priority: Zenoh keeps the
 # samples of one session and one priority in order on a reliable link, so what the sim publishes before a

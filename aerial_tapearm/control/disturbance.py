@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 FT_M = 0.3048
@@ -75,6 +74,8 @@ class DrydenGust:
             b[k : k + m, i : i + 1] = bi
             c[i : i + 1, k : k + m] = ci
             k += m
+        import scipy.linalg  # here, not at import: a third of a second of every process's start-up, and only gusts need it
+
         p_stat = scipy.linalg.solve_continuous_lyapunov(a, -b @ b.T)
         unit_std = np.sqrt(np.diag(c @ p_stat @ c.T))
         self._c = c * (self.sigma_m_s / unit_std)[:, None]
