@@ -2,15 +2,17 @@
 
 Runs, one after the other on this machine:
 - ``deploy`` in process (``tapearm run``: the one tick loop over the in-memory transport);
-- ``deploy`` over the bus in lockstep (``tapearm up``: the vehicle side, the arm and the mission as
-  processes over Zenoh on loopback), without the recorder node and with it;
+- ``deploy`` over the bus in lockstep (``tapearm up``: the vehicle side a process over Zenoh on loopback,
+  the arm driver and the mission composed in this one), without the recorder node and with it;
 - ``deploy`` and ``grasp`` over the bus in real time (``--timing realtime``), with the share of control
   ticks whose answers came after their deadline.
 
 For each: wall time, real-time factor (simulated over wall time), whether it passed; for lockstep also
 whether the summary equals the in-process one (every field but the wall time and the run's description),
-the vehicle side's tick round trip (state published -> last answer in, median and p99), and the ratio of
-its real-time factor to the in-process one measured in this run (the machine's load moves both).
+the vehicle side's tick round trip (state published -> last answer in, median and p99), the vehicle
+side's step of a control tick (its thread's CPU and wall time, median: what sets the pace once the
+answers are hidden behind it), and the ratio of its real-time factor to the in-process one measured in
+this run (the machine's load moves both).
 
 Targets (issue: one node loop over two transports): lockstep over the bus at least 0.5x the in-process
 real-time factor and at least 5x real time; real time with under 1 % late control ticks.
@@ -59,7 +61,9 @@ def _one_round(root: Path) -> dict[str, Any]:
     local = run_scenario(deploy, root / "in_process", plots=False)
     wall_local = time.perf_counter() - t0
     rtf_local = local.summary["sim_time_s"] / wall_local
-    rows["deploy_in_process"] = {"wall_s": wall_local, "real_time_factor": rtf_local, "passed": local.passed}
+    sim_local = local.summary["run"]["sim"]
+    rows["deploy_in_process"] = {"wall_s": wall_local, "real_time_factor": rtf_local, "passed": local.passed,
+                                 "vehicle_step_cpu_median_ms": sim_local.get("step_cpu_median_ms"), "vehicle_step_wall_median_ms": sim_local.get("step_wall_median_ms")}
     ref = _comparable(local.summary)
     for name, record in (("deploy_bus_lockstep", False), ("deploy_bus_lockstep_recorded", True)):
         t0 = time.perf_counter()
@@ -69,7 +73,8 @@ def _one_round(root: Path) -> dict[str, Any]:
         rtf = bus.summary["sim_time_s"] / wall
         rows[name] = {"wall_s": wall, "real_time_factor": rtf, "passed": bus.passed, "equals_in_process": _comparable(bus.summary) == ref,
                       "control_ticks": sim.get("ticks"), "tick_round_trip_median_us": sim.get("round_trip_median_us"),
-                      "tick_round_trip_p99_us": sim.get("round_trip_p99_us"), "ratio_to_in_process": rtf / rtf_local}
+                      "tick_round_trip_p99_us": sim.get("round_trip_p99_us"), "ratio_to_in_process": rtf / rtf_local,
+                      "vehicle_step_cpu_median_ms": sim.get("step_cpu_median_ms"), "vehicle_step_wall_median_ms": sim.get("step_wall_median_ms")}
     for scen in ("deploy", "grasp"):
         spec = prepare_spec(scen)
         t0 = time.perf_counter()
@@ -110,6 +115,9 @@ def main() -> dict[str, Any]:
         "lockstep_ratio_to_in_process": median("deploy_bus_lockstep", "ratio_to_in_process"),
         "lockstep_tick_round_trip_median_us": median("deploy_bus_lockstep", "tick_round_trip_median_us"),
         "lockstep_tick_round_trip_p99_us": median("deploy_bus_lockstep", "tick_round_trip_p99_us"),
+        "in_process_vehicle_step_cpu_median_ms": median("deploy_in_process", "vehicle_step_cpu_median_ms"),
+        "lockstep_vehicle_step_cpu_median_ms": median("deploy_bus_lockstep", "vehicle_step_cpu_median_ms"),
+        "lockstep_vehicle_step_wall_median_ms": median("deploy_bus_lockstep", "vehicle_step_wall_median_ms"),
         "realtime_deploy_late_fraction": median("deploy_bus_realtime", "late_fraction"),
         "realtime_grasp_late_fraction": median("grasp_bus_realtime", "late_fraction"),
     }

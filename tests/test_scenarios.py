@@ -110,6 +110,8 @@ def test_same_seed_same_summary(tmp_path: Path) -> None:
     for s in (a, b):
         for k in ("wall_time_s", "real_time_factor", "artifacts"):
             s.pop(k)
+        for k in ("step_cpu_median_ms", "step_wall_median_ms"):  # what the vehicle side's step cost: wall-clock figures too
+            assert s["run"]["sim"].pop(k) > 0.0
     assert a == b
 
 

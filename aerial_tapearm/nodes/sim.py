@@ -35,6 +35,7 @@ import json
 import logging
 import math
 import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -113,6 +114,8 @@ class VehicleSide(Participant):
         self.rejoins = 0
         self.stepped = 0
         self.round_trips_s: list[float] = []
+        self.step_cpu_s: list[float] = []  # each control tick's step (apply, advance, publish): this thread's CPU time, s
+        self.step_wall_s: list[float] = []  # and its wall time, s
         self._last_sent_wall = 0.0
         self._next_wall = 0.0
         self._t0_wall = monotonic_s()
@@ -214,6 +217,15 @@ class VehicleSide(Participant):
         return f"the answers of {', '.join(missing) or 'nobody'} to tick {self.due}"
 
     def step(self) -> None:
+        if self.tick == 0:
+            self._step()
+            return
+        cpu0, wall0 = time.thread_time(), time.perf_counter()
+        self._step()
+        self.step_cpu_s.append(time.thread_time() - cpu0)
+        self.step_wall_s.append(time.perf_counter() - wall0)
+
+    def _step(self) -> None:
         if self.tick == 0:
             self.left.clear()
             if self.autopilot is not None:  # a SITL autopilot: on the ground, motors off, until its pre-arm checks pass (the built-in one: at once)
@@ -334,12 +346,16 @@ class VehicleSide(Participant):
             raise NodeExit(1, f"no answer to tick {self.due} (t = {self.world.time_s:.3f} s) from {','.join(late)} within {self.ack_timeout_s:g} s: lockstep cannot continue")
 
     def summary(self) -> dict[str, Any]:
-        """The run's figures: control ticks stepped, simulated time, stale actuator commands, deadline misses, rejoins, round trips."""
+        """The run's figures: control ticks stepped, simulated time, stale actuator commands, deadline misses, rejoins, round trips
+        (a tick's publication to its last answer), and the median step of a control tick (this thread's CPU and wall time, ms)."""
         rt = np.array(self.round_trips_s) * 1e6
+        cpu, wall = np.array(self.step_cpu_s) * 1e3, np.array(self.step_wall_s) * 1e3
         return {"ticks": self.stepped, "sim_time_s": self.world.time_s, "stale_actuators": self.stale_actuators,
                 "deadline_misses": self.deadline_misses, "rejoins": self.rejoins,
                 "round_trip_median_us": float(np.median(rt)) if rt.size else None,
-                "round_trip_p99_us": float(np.percentile(rt, 99)) if rt.size else None} | self._autopilot_summary()
+                "round_trip_p99_us": float(np.percentile(rt, 99)) if rt.size else None,
+                "step_cpu_median_ms": float(np.median(cpu)) if cpu.size else None,
+                "step_wall_median_ms": float(np.median(wall)) if wall.size else None} | self._autopilot_summary()
 
     def _autopilot_summary(self) -> dict[str, Any]:
         """A SITL autopilot's part: its version, when it was ready, its commands (the built-in one has none)."""

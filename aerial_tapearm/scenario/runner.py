@@ -102,7 +102,7 @@ def run_scenario(
         if renderer is not None:
             renderer.close()
     wall = time.perf_counter() - wall0
-    sim = {k: v for k, v in vehicle.summary().items() if not k.startswith("round_trip")}  # wall-clock figures only mean something across processes
+    sim = {k: v for k, v in vehicle.summary().items() if not k.startswith("round_trip")}  # a round trip only means something across processes
     ap = autopilot_summary(spec, facts)
     if ap is not None and "autopilot" in sim:
         ap |= sim.pop("autopilot")  # a SITL autopilot's version, readiness and commands
