@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import brentq
 
 from aerial_tapearm.arm.spec import ArmSpec, TapeProperties
 
@@ -288,8 +289,6 @@ def directed_buckling_load_n(
         raise ValueError(f"no buckling root below kL = 3 pi for L = {L} m, c = {pointing_distance_m} m, P_d = {pd} N")
     i = int(change[0])
     lo = kl_prev if i == 0 else float(grid[i - 1])
-    from scipy.optimize import brentq  # here, not at import: scipy.optimize is a third of a second of every process's start-up
-
     kl = brentq(_pointing_determinant, lo, float(grid[i]), args=args, xtol=1e-12, rtol=1e-12)
     n = ei_nm2 * (kl / L) ** 2
     p = n - pd

@@ -74,7 +74,7 @@ class DrydenGust:
             b[k : k + m, i : i + 1] = bi
             c[i : i + 1, k : k + m] = ci
             k += m
-        import scipy.linalg  # here, not at import: a third of a second of every process's start-up, and only gusts need it
+        import scipy.linalg  # here, not at import: only a world with gusts needs it (built before the first tick)
 
         p_stat = scipy.linalg.solve_continuous_lyapunov(a, -b @ b.T)
         unit_std = np.sqrt(np.diag(c @ p_stat @ c.T))
