@@ -97,7 +97,7 @@ class MissionSide(Participant):
             return False
         if self._complete(t):
             return True
-        return bool(t.realtime and monotonic_s() - self.tick_wall > REALTIME_INPUT_WAIT_S and self.wrench and self.truth)
+        return bool(t.realtime and monotonic_s() - self.tick_wall > REALTIME_INPUT_WAIT_S and self.wrench and self.truth and (self.odom or not self.flying))
 
     def waiting_for(self) -> str:
         t = self.tick
@@ -111,6 +111,9 @@ class MissionSide(Participant):
         wrench = self.wrench.get(ns) or self.wrench[max(self.wrench)]
         truth = self.truth.get(k) or self.truth[max(self.truth)]
         sample = (self.odom.get(ns) or (self.odom[max(self.odom)] if self.odom else None)) if self.flying else None
+        if self.flying and sample is None:
+            self.ticks.done(k)
+            return  # real time, starting up: no odometry yet (a tick without it would leave a gap in the record); wait for the next tick
         arm = None
         if self.prev_tick:
             st = self.status.get(self.prev_tick) or (self.status[max(self.status)] if self.status else None)
