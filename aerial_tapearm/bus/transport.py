@@ -57,6 +57,25 @@ class Transport(abc.ABC):
         """Call ``handler(node_id, alive)`` (with :attr:`cond` held) for every node of the vehicle that comes or goes,
         and at once for those already there."""
 
+    def _local_handlers(self, handlers: dict[tuple[str, str | None], list[Handler]], topic: str, node_id: str | None) -> Callable[[Any], None] | None:
+        """A function handing an object published on ``topic`` (from ``node_id``) to this process's handlers in ``handlers``,
+        in order, with :attr:`cond` held, then notifying it; None when no handler is there nor can come (no per-node key)."""
+        exact = handlers.setdefault((topic, node_id), [])
+        wild = handlers.setdefault((topic, None), []) if node_id is not None else []
+        cond = self.cond
+
+        def deliver(obj: Any) -> None:
+            if not (exact or wild):
+                return
+            with cond:
+                for h in exact:
+                    h(obj)
+                for h in wild:
+                    h(obj)
+                cond.notify_all()
+
+        return deliver
+
     def guards(self) -> list[Any]:
         """The subscriptions' counters of malformed payloads (for ``status/<node>``); none in memory."""
         return []
@@ -80,19 +99,12 @@ class MemoryTransport(Transport):
         self.published: dict[str, int] = {}
 
     def publisher(self, topic: str, node_id: str | None = None, *, drop_when_congested: bool = False) -> Callable[[Any], None]:
-        exact = self._handlers.setdefault((topic, node_id), [])
-        wild = self._handlers.setdefault((topic, None), []) if node_id is not None else []
+        deliver = self._local_handlers(self._handlers, topic, node_id)
         count = self.published
-        cond = self.cond
 
         def put(obj: Any) -> None:
             count[topic] = count.get(topic, 0) + 1
-            with cond:
-                for h in exact:
-                    h(obj)
-                for h in wild:
-                    h(obj)
-                cond.notify_all()
+            deliver(obj)
 
         return put
 

@@ -47,18 +47,10 @@ class ZenohTransport(Transport):
         pub = declare_publisher(self.session, keys.key(topic, self.vehicle_id, node_id), block=False if drop_when_congested else None, remote_only=True)
         self._pubs.append(pub)
         put = pub.put
-        exact = self._local.setdefault((topic, node_id), [])
-        wild = self._local.setdefault((topic, None), []) if node_id is not None else []
-        cond = self.cond
+        deliver = self._local_handlers(self._local, topic, node_id)  # this process's own subscribers: in memory
 
         def publish(obj: Any) -> None:
-            if exact or wild:  # this process's own subscribers: in memory
-                with cond:
-                    for h in exact:
-                        h(obj)
-                    for h in wild:
-                        h(obj)
-                    cond.notify_all()
+            deliver(obj)
             put(encode(obj))
 
         return publish

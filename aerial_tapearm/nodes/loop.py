@@ -80,6 +80,17 @@ class Participant(abc.ABC):
         """Release what it holds (logs, files); called once at the end."""
 
 
+def _begin(participants: Sequence[Participant], transport: Transport) -> None:
+    """Attach every participant, then declare each one alive, then start each: a participant's subscriptions are all
+    there before any liveliness token says it is (the vehicle side publishes tick 1 once the tokens are there)."""
+    for p in participants:
+        p.attach(transport)
+    for p in participants:
+        transport.declare_alive(p.node_id)
+    for p in participants:
+        p.start()
+
+
 def run_in_process(participants: Sequence[Participant], transport: Transport, *, after_round: Callable[[], None] | None = None) -> None:
     """Run participants together in this thread until one of them has finished.
 
@@ -91,12 +102,7 @@ def run_in_process(participants: Sequence[Participant], transport: Transport, *,
         transport: Their transport (a :class:`~aerial_tapearm.bus.transport.MemoryTransport`).
         after_round: Called after every round that stepped (a video capture).
     """
-    for p in participants:
-        p.attach(transport)
-    for p in participants:
-        transport.declare_alive(p.node_id)
-    for p in participants:
-        p.start()
+    _begin(participants, transport)
     while not any(p.finished for p in participants):
         stepped = False
         for p in participants:
@@ -127,12 +133,7 @@ def run_alone(participant: Participant | Sequence[Participant], transport: Trans
         after_step: Called after every round that stepped (a node's 1 Hz status).
     """
     parts = [participant] if isinstance(participant, Participant) else list(participant)
-    for p in parts:
-        p.attach(transport)
-    for p in parts:
-        transport.declare_alive(p.node_id)
-    for p in parts:
-        p.start()
+    _begin(parts, transport)
     cond = transport.cond
 
     def any_ready() -> bool:
